@@ -1,0 +1,260 @@
+//! The cell list: a regular grid of cells at least one largest diameter wide, so that any two
+//! grains in contact sit in the same or adjacent cells. Grains are kept in intrusive doubly
+//! linked lists (O(1) moves on a cell crossing).
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+use crate::scene::{Scene, Side, Vertical};
+
+pub const NONE: u32 = u32::MAX;
+
+/// One axis of the grid.
+#[derive(Debug, Clone, Copy)]
+pub struct Axis {
+    pub origin: f64,
+    pub width: f64,
+    pub count: usize,
+    pub periodic: bool,
+    /// Period (only for periodic axes).
+    pub length: f64,
+}
+
+impl Axis {
+    fn new(lo: f64, hi: f64, cell_min: f64, periodic: bool) -> Axis {
+        let length = hi - lo;
+        let count = ((length / cell_min).floor() as usize).max(1);
+        Axis {
+            origin: lo,
+            width: length / count as f64,
+            count,
+            periodic,
+            length,
+        }
+    }
+
+    pub fn index(&self, x: f64) -> usize {
+        let k = ((x - self.origin) / self.width).floor();
+        if k < 0.0 {
+            0
+        } else {
+            (k as usize).min(self.count - 1)
+        }
+    }
+
+    /// Lower boundary of cell k; −∞ for the first cell of a bounded axis.
+    pub fn lower(&self, k: usize) -> f64 {
+        if k == 0 && !self.periodic {
+            f64::NEG_INFINITY
+        } else {
+            self.origin + k as f64 * self.width
+        }
+    }
+
+    /// Upper boundary of cell k; +∞ for the last cell of a bounded axis.
+    pub fn upper(&self, k: usize) -> f64 {
+        if k + 1 == self.count && !self.periodic {
+            f64::INFINITY
+        } else {
+            self.origin + (k + 1) as f64 * self.width
+        }
+    }
+}
+
+/// Geometry of the grid, and which grains each cell holds.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    pub axes: [Axis; 3],
+    head: Vec<u32>,
+    next: Vec<u32>,
+    prev: Vec<u32>,
+    cell_of: Vec<u32>,
+}
+
+impl Grid {
+    /// The grid for a scene's container, with cells at least `cell_min` wide.
+    pub fn new(scene: &Scene, cell_min: f64) -> Grid {
+        let c = &scene.container;
+        let horizontal = |axis: usize, side: Side| {
+            Axis::new(0.0, c.size[axis], cell_min, side == Side::Periodic)
+        };
+        let z = match c.z {
+            Vertical::Periodic => Axis::new(0.0, c.size[2], cell_min, true),
+            Vertical::Plate { lid } => {
+                let bottom = -scene.drive.map_or(0.0, |d| d.max_height());
+                let top = lid.unwrap_or(c.size[2]).max(bottom + cell_min);
+                Axis::new(bottom, top, cell_min, false)
+            }
+        };
+        let axes = [horizontal(0, c.x), horizontal(1, c.y), z];
+        let cells = axes.iter().map(|a| a.count).product();
+        Grid {
+            axes,
+            head: vec![NONE; cells],
+            next: Vec::new(),
+            prev: Vec::new(),
+            cell_of: Vec::new(),
+        }
+    }
+
+    pub fn cell_count(&self) -> usize {
+        self.head.len()
+    }
+
+    pub fn coords(&self, cell: u32) -> [usize; 3] {
+        let c = cell as usize;
+        let nx = self.axes[0].count;
+        let ny = self.axes[1].count;
+        [c % nx, (c / nx) % ny, c / (nx * ny)]
+    }
+
+    pub fn cell_at(&self, k: [usize; 3]) -> u32 {
+        (k[0] + self.axes[0].count * (k[1] + self.axes[1].count * k[2])) as u32
+    }
+
+    pub fn locate(&self, p: DVec3) -> u32 {
+        self.cell_at([
+            self.axes[0].index(p.x),
+            self.axes[1].index(p.y),
+            self.axes[2].index(p.z),
+        ])
+    }
+
+    /// Puts every grain in the cell of its position.
+    pub fn fill(&mut self, positions: &[DVec3]) {
+        let n = positions.len();
+        self.head.fill(NONE);
+        self.next = vec![NONE; n];
+        self.prev = vec![NONE; n];
+        self.cell_of = vec![NONE; n];
+        for (i, p) in positions.iter().enumerate() {
+            let c = self.locate(*p);
+            self.insert(i as u32, c);
+        }
+    }
+
+    pub fn cell_of(&self, i: usize) -> u32 {
+        self.cell_of[i]
+    }
+
+    fn insert(&mut self, i: u32, c: u32) {
+        let h = self.head[c as usize];
+        self.next[i as usize] = h;
+        self.prev[i as usize] = NONE;
+        if h != NONE {
+            self.prev[h as usize] = i;
+        }
+        self.head[c as usize] = i;
+        self.cell_of[i as usize] = c;
+    }
+
+    fn remove(&mut self, i: u32) {
+        let (p, n) = (self.prev[i as usize], self.next[i as usize]);
+        if p != NONE {
+            self.next[p as usize] = n;
+        } else {
+            self.head[self.cell_of[i as usize] as usize] = n;
+        }
+        if n != NONE {
+            self.prev[n as usize] = p;
+        }
+    }
+
+    pub fn move_to(&mut self, i: usize, c: u32) {
+        self.remove(i as u32);
+        self.insert(i as u32, c);
+    }
+
+    /// Calls `f(j, shift)` for every grain j in the 27 cells around `cell`; `shift` is the
+    /// periodic image offset to add to j's position.
+    #[inline]
+    pub fn for_each_neighbour(&self, cell: u32, mut f: impl FnMut(usize, DVec3)) {
+        let k = self.coords(cell);
+        let mut range = [[0usize; 3]; 3];
+        let mut shift = [[0.0f64; 3]; 3];
+        let mut len = [0usize; 3];
+        for a in 0..3 {
+            let axis = &self.axes[a];
+            for d in [-1i64, 0, 1] {
+                let m = k[a] as i64 + d;
+                let (m, s) = if m < 0 {
+                    if !axis.periodic {
+                        continue;
+                    }
+                    (m + axis.count as i64, -axis.length)
+                } else if m >= axis.count as i64 {
+                    if !axis.periodic {
+                        continue;
+                    }
+                    (m - axis.count as i64, axis.length)
+                } else {
+                    (m, 0.0)
+                };
+                // A periodic axis with fewer than three cells would visit a cell twice.
+                if range[a][..len[a]].contains(&(m as usize)) {
+                    continue;
+                }
+                range[a][len[a]] = m as usize;
+                shift[a][len[a]] = s;
+                len[a] += 1;
+            }
+        }
+        for iz in 0..len[2] {
+            for iy in 0..len[1] {
+                for ix in 0..len[0] {
+                    let c = self.cell_at([range[0][ix], range[1][iy], range[2][iz]]);
+                    let s = DVec3::new(shift[0][ix], shift[1][iy], shift[2][iz]);
+                    let mut j = self.head[c as usize];
+                    while j != NONE {
+                        f(j as usize, s);
+                        j = self.next[j as usize];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Largest overlap (in σ) among `positions` with radii `radii`, and the pair that has it.
+pub fn largest_overlap(scene: &Scene, positions: &[DVec3], radii: &[f64]) -> (f64, usize, usize) {
+    let mut grid = Grid::new(scene, 2.0 * radii.iter().cloned().fold(0.0, f64::max).max(1e-300));
+    grid.fill(positions);
+    let mut worst = (0.0, 0, 0);
+    for i in 0..positions.len() {
+        grid.for_each_neighbour(grid.cell_of(i), |j, shift| {
+            if j > i {
+                let d = (positions[j] + shift - positions[i]).length();
+                let overlap = radii[i] + radii[j] - d;
+                if overlap > worst.0 {
+                    worst = (overlap, i, j);
+                }
+            }
+        });
+    }
+    worst
+}
+
+/// Overlap allowed in an initial configuration: grains may be created exactly touching.
+pub const INITIAL_OVERLAP_TOLERANCE: f64 = 1e-10;
+
+pub fn check_overlaps(scene: &Scene) -> Result<()> {
+    let g = &scene.grains;
+    let positions: Vec<DVec3> = g.positions.iter().map(|p| DVec3::from_array(*p)).collect();
+    let radii: Vec<f64> = g
+        .species
+        .iter()
+        .map(|&s| scene.species[s as usize].radius())
+        .collect();
+    if positions.is_empty() {
+        return Ok(());
+    }
+    let (overlap, first, second) = largest_overlap(scene, &positions, &radii);
+    if overlap > INITIAL_OVERLAP_TOLERANCE {
+        return Err(Error::Overlap {
+            first,
+            second,
+            overlap,
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,80 @@
+//! Typed errors. Every rejection of user input names the field as the user spells it and the
+//! value given, so a message can be shown as it is.
+
+use thiserror::Error;
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Error {
+    /// A parameter outside its domain.
+    #[error("invalid {field} = {value}: {expected}")]
+    InvalidParameter {
+        field: String,
+        value: String,
+        expected: String,
+    },
+    /// Two grains of the initial configuration overlap.
+    #[error("grains {first} and {second} overlap by {overlap:.3e} diameters in the initial configuration (positions)")]
+    Overlap {
+        first: usize,
+        second: usize,
+        overlap: f64,
+    },
+    /// A grain of the initial configuration is not inside the container.
+    #[error("grain {grain} at {position:?} is outside the container ({reason}) (positions)")]
+    OutsideContainer {
+        grain: usize,
+        position: [f64; 3],
+        reason: String,
+    },
+    /// A scene text that cannot be read.
+    #[error("cannot read scene: {0}")]
+    Format(String),
+}
+
+impl Error {
+    pub(crate) fn invalid(
+        field: impl Into<String>,
+        value: impl std::fmt::Display,
+        expected: impl Into<String>,
+    ) -> Self {
+        Error::InvalidParameter {
+            field: field.into(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+}
+
+/// Checks that `value` is finite and within `[lo, hi]`.
+pub(crate) fn check_range(field: &str, value: f64, lo: f64, hi: f64) -> Result<()> {
+    if !value.is_finite() || value < lo || value > hi {
+        return Err(Error::invalid(
+            field,
+            value,
+            format!("must be a finite number in [{lo}, {hi}]"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub(crate) fn check_positive(field: &str, value: f64) -> Result<()> {
+    if !value.is_finite() || value <= 0.0 {
+        return Err(Error::invalid(
+            field,
+            value,
+            "must be a finite number greater than 0",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that `value` is finite and not negative.
+pub(crate) fn check_non_negative(field: &str, value: f64) -> Result<()> {
+    if !value.is_finite() || value < 0.0 {
+        return Err(Error::invalid(field, value, "must be a finite number >= 0"));
+    }
+    Ok(())
+}

@@ -1,0 +1,262 @@
+//! Ready-made scenes. Each checks its own arguments first, naming them as a caller spells them.
+
+use std::f64::consts::PI;
+
+use crate::collision::{Material, RestitutionLaw};
+use crate::error::{check_positive, check_range, Error, Result};
+use crate::plate::Drive;
+use crate::rng::Rng;
+use crate::scene::{Collapse, Container, Grains, Scene, Side, Species, Vertical};
+
+/// Elastic smooth hard spheres in a periodic cube, no gravity, at temperature T = 1
+/// (m⟨v_x²⟩ = 1), zero total momentum, starting from a face-centred cubic lattice.
+pub fn elastic_gas(n: usize, packing_fraction: f64, seed: u64) -> Result<Scene> {
+    if n < 2 {
+        return Err(Error::invalid("n", n, "at least 2 grains"));
+    }
+    check_range("packing_fraction", packing_fraction, 1e-9, 0.74)?;
+    if packing_fraction == 0.0 {
+        return Err(Error::invalid("packing_fraction", 0, "must be greater than 0"));
+    }
+    let side = (n as f64 * PI / 6.0 / packing_fraction).cbrt();
+    let mut rng = Rng::new(seed);
+    let positions = fcc_sites(n, side, packing_fraction)?;
+    let velocities = thermal_velocities(n, 1.0, &mut rng);
+    let container = Container {
+        size: [side; 3],
+        x: Side::Periodic,
+        y: Side::Periodic,
+        z: Vertical::Periodic,
+    };
+    let scene = Scene {
+        container,
+        gravity: 0.0,
+        drive: None,
+        species: vec![Species::unit()],
+        grain_grain: Material::smooth_elastic(),
+        grain_wall: Material::smooth_elastic(),
+        collapse: Collapse { contact_time: 0.0 },
+        seed,
+        grains: Grains {
+            species: vec![0; n],
+            positions,
+            velocities,
+            angular_velocities: None,
+        },
+    };
+    scene.validate()?;
+    Ok(scene)
+}
+
+/// `n` sites of a face-centred cubic lattice filling a periodic cube of side `side`, spread
+/// evenly over the 4m³ sites of the smallest lattice that holds them.
+fn fcc_sites(n: usize, side: f64, packing_fraction: f64) -> Result<Vec<[f64; 3]>> {
+    let mut m = 1usize;
+    while 4 * m * m * m < n {
+        m += 1;
+    }
+    let a = side / m as f64;
+    if a / 2f64.sqrt() < 1.0 {
+        let reachable = PI / 6.0 * n as f64 / (4 * m * m * m) as f64 * 2f64.sqrt().powi(3) / 1.0;
+        return Err(Error::invalid(
+            "packing_fraction",
+            packing_fraction,
+            format!(
+                "too dense for a lattice start with this n (at most {reachable:.3}); choose n = 4m³ for up to 0.74"
+            ),
+        ));
+    }
+    let basis = [[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]];
+    let total = 4 * m * m * m;
+    let site = |k: usize| {
+        let b = basis[k % 4];
+        let c = k / 4;
+        let (ix, iy, iz) = (c % m, (c / m) % m, c / (m * m));
+        [
+            (ix as f64 + b[0] + 0.25) * a,
+            (iy as f64 + b[1] + 0.25) * a,
+            (iz as f64 + b[2] + 0.25) * a,
+        ]
+    };
+    Ok((0..n).map(|k| site(k * total / n)).collect())
+}
+
+/// Gaussian velocities at temperature `temperature` (unit mass) with zero mean.
+fn thermal_velocities(n: usize, temperature: f64, rng: &mut Rng) -> Vec<[f64; 3]> {
+    let mut v: Vec<[f64; 3]> = (0..n)
+        .map(|_| [rng.normal(), rng.normal(), rng.normal()])
+        .collect();
+    let mut mean = [0.0; 3];
+    for vi in &v {
+        for a in 0..3 {
+            mean[a] += vi[a] / n as f64;
+        }
+    }
+    let mut sq = 0.0;
+    for vi in &mut v {
+        for a in 0..3 {
+            vi[a] -= mean[a];
+            sq += vi[a] * vi[a];
+        }
+    }
+    let scale = (3.0 * n as f64 * temperature / sq).sqrt();
+    for vi in &mut v {
+        for c in vi.iter_mut() {
+            *c *= scale;
+        }
+    }
+    v
+}
+
+/// Parameters of a vibrated layer, named as in the Python API.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VibratedLayer {
+    /// Horizontal extent along x and y, in σ.
+    pub lx: f64,
+    pub ly: f64,
+    /// Layer depth N in grain diameters (H = Nσ): the layer holds round(N·lx·ly) grains.
+    pub depth: f64,
+    /// Γ = A(2πf)²/g.
+    pub gamma: f64,
+    /// f* = f·√(H/g).
+    pub f_star: f64,
+    /// e0 of the velocity-dependent restitution, grain–grain and grain–wall.
+    pub restitution: f64,
+    /// μ, grain–grain and grain–wall.
+    pub friction: f64,
+    /// β0, grain–grain and grain–wall.
+    pub beta0: f64,
+    pub seed: u64,
+}
+
+impl Default for VibratedLayer {
+    /// The seed's quasi-2d layer of section 4.4.1, at Γ = 3.
+    fn default() -> Self {
+        VibratedLayer {
+            lx: 200.0,
+            ly: 10.0,
+            depth: 4.45,
+            gamma: 3.0,
+            f_star: 0.3,
+            restitution: 0.7,
+            friction: 0.5,
+            beta0: 0.35,
+            seed: 1,
+        }
+    }
+}
+
+/// Horizontal and vertical lattice spacing of the initial layer, in σ.
+const LATTICE_SPACING: f64 = 1.1;
+
+/// A layer of grains on a plate shaken as A·sin(2πft), both horizontal axes periodic, the
+/// grains on a jittered lattice just above the plate, with small random velocities; they fall
+/// onto the plate as the run starts.
+pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
+    for (name, value) in [("lx", p.lx), ("ly", p.ly)] {
+        check_positive(name, value)?;
+        if value < 3.0 {
+            return Err(Error::invalid(name, value, "a periodic side must be at least 3 diameters"));
+        }
+    }
+    check_positive("depth", p.depth)?;
+    check_range("gamma", p.gamma, 0.0, 1e6)?;
+    check_positive("f_star", p.f_star)?;
+    check_range("restitution", p.restitution, 0.0, 1.0)?;
+    check_range("friction", p.friction, 0.0, 1e3)?;
+    check_range("beta0", p.beta0, -1.0, 1.0)?;
+    let n = (p.depth * p.lx * p.ly).round() as usize;
+    if n == 0 {
+        return Err(Error::invalid("depth", p.depth, "holds no grain in this area"));
+    }
+    let gravity = 1.0;
+    let frequency = p.f_star * (gravity / p.depth).sqrt();
+    let drive = Drive::from_gamma(p.gamma, frequency, gravity);
+    let material = Material {
+        restitution: p.restitution,
+        law: RestitutionLaw::VelocityDependent {
+            crossover_velocity: 1.0,
+        },
+        friction: p.friction,
+        beta0: if p.friction == 0.0 { -1.0 } else { p.beta0 },
+    };
+    let mut rng = Rng::new(p.seed);
+    let (positions, layers) = layer_lattice(n, p.lx, p.ly, &mut rng);
+    let velocities = (0..n)
+        .map(|_| [0.1 * rng.normal(), 0.1 * rng.normal(), 0.1 * rng.normal()])
+        .collect();
+    let height = 2.0 * drive.max_height() + 2.0 * LATTICE_SPACING * layers as f64 + 10.0;
+    let scene = Scene {
+        container: Container {
+            size: [p.lx, p.ly, height],
+            x: Side::Periodic,
+            y: Side::Periodic,
+            z: Vertical::Plate { lid: None },
+        },
+        gravity,
+        drive: Some(drive),
+        species: vec![Species::unit()],
+        grain_grain: material,
+        grain_wall: material,
+        collapse: Collapse::default(),
+        seed: p.seed,
+        grains: Grains {
+            species: vec![0; n],
+            positions,
+            velocities,
+            angular_velocities: None,
+        },
+    };
+    scene.validate()?;
+    Ok(scene)
+}
+
+/// A jittered square lattice, filled layer by layer from just above the plate at rest height.
+fn layer_lattice(n: usize, lx: f64, ly: f64, rng: &mut Rng) -> (Vec<[f64; 3]>, usize) {
+    let nx = ((lx / LATTICE_SPACING).floor() as usize).max(1);
+    let ny = ((ly / LATTICE_SPACING).floor() as usize).max(1);
+    let (sx, sy) = (lx / nx as f64, ly / ny as f64);
+    let per_layer = nx * ny;
+    let layers = n.div_ceil(per_layer);
+    // Jitter keeps every pair at least 1 + (s − 1)/10 apart.
+    let jitter = |s: f64| 0.45 * (s - 1.0);
+    let mut positions = Vec::with_capacity(n);
+    for k in 0..n {
+        let (layer, cell) = (k / per_layer, k % per_layer);
+        let (ix, iy) = (cell % nx, cell / nx);
+        let mut wobble = |s: f64| jitter(s) * (2.0 * rng.uniform() - 1.0);
+        let x = (ix as f64 + 0.5) * sx + wobble(sx);
+        let y = (iy as f64 + 0.5) * sy + wobble(sy);
+        let z = 0.5 + 0.5 * (LATTICE_SPACING - 1.0) + layer as f64 * LATTICE_SPACING + wobble(LATTICE_SPACING).abs();
+        positions.push([x.rem_euclid(lx), y.rem_euclid(ly), z]);
+    }
+    (positions, layers)
+}
+
+impl Scene {
+    /// The same scene with grains placed by hand (all of species 0 unless the scene's own
+    /// species list says otherwise); velocities default to zero.
+    pub fn with_grains(
+        mut self,
+        positions: Vec<[f64; 3]>,
+        velocities: Option<Vec<[f64; 3]>>,
+    ) -> Result<Scene> {
+        let n = positions.len();
+        let velocities = velocities.unwrap_or_else(|| vec![[0.0; 3]; n]);
+        if velocities.len() != n {
+            return Err(Error::invalid(
+                "velocities",
+                format!("{} rows", velocities.len()),
+                format!("one row per position ({n})"),
+            ));
+        }
+        self.grains = Grains {
+            species: vec![0; n],
+            positions,
+            velocities,
+            angular_velocities: None,
+        };
+        self.validate()?;
+        Ok(self)
+    }
+}

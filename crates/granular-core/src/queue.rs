@@ -1,0 +1,141 @@
+//! The event queue: one entry per grain (its earliest predicted event), kept in an indexed
+//! binary heap so that re-scheduling a grain is O(log N). Ties are broken by grain index,
+//! which keeps runs deterministic.
+
+#[derive(Debug, Clone)]
+pub struct EventQueue {
+    heap: Vec<u32>,
+    slot: Vec<u32>,
+    time: Vec<f64>,
+}
+
+impl EventQueue {
+    /// A queue of `n` grains, all scheduled at +∞.
+    pub fn new(n: usize) -> EventQueue {
+        EventQueue {
+            heap: (0..n as u32).collect(),
+            slot: (0..n as u32).collect(),
+            time: vec![f64::INFINITY; n],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.heap.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.heap.is_empty()
+    }
+
+    /// The grain with the earliest event, and its time.
+    #[inline]
+    pub fn peek(&self) -> Option<(usize, f64)> {
+        self.heap.first().map(|&i| (i as usize, self.time[i as usize]))
+    }
+
+    pub fn time(&self, i: usize) -> f64 {
+        self.time[i]
+    }
+
+    #[inline]
+    fn earlier(&self, a: u32, b: u32) -> bool {
+        let (ta, tb) = (self.time[a as usize], self.time[b as usize]);
+        ta < tb || (ta == tb && a < b)
+    }
+
+    /// Re-schedules grain `i` at time `t`.
+    #[inline]
+    pub fn schedule(&mut self, i: usize, t: f64) {
+        let old = self.time[i];
+        self.time[i] = t;
+        let k = self.slot[i] as usize;
+        if t < old {
+            self.sift_up(k);
+        } else {
+            self.sift_down(k);
+        }
+    }
+
+    /// Subtracts `shift` from every time. Rounding is monotone, so the heap order holds.
+    pub fn shift_times(&mut self, shift: f64) {
+        for t in &mut self.time {
+            *t -= shift;
+        }
+    }
+
+    fn sift_up(&mut self, mut k: usize) {
+        let item = self.heap[k];
+        while k > 0 {
+            let parent = (k - 1) / 2;
+            let p = self.heap[parent];
+            if !self.earlier(item, p) {
+                break;
+            }
+            self.heap[k] = p;
+            self.slot[p as usize] = k as u32;
+            k = parent;
+        }
+        self.heap[k] = item;
+        self.slot[item as usize] = k as u32;
+    }
+
+    fn sift_down(&mut self, mut k: usize) {
+        let n = self.heap.len();
+        let item = self.heap[k];
+        loop {
+            let left = 2 * k + 1;
+            if left >= n {
+                break;
+            }
+            let right = left + 1;
+            let child = if right < n && self.earlier(self.heap[right], self.heap[left]) {
+                right
+            } else {
+                left
+            };
+            let c = self.heap[child];
+            if !self.earlier(c, item) {
+                break;
+            }
+            self.heap[k] = c;
+            self.slot[c as usize] = k as u32;
+            k = child;
+        }
+        self.heap[k] = item;
+        self.slot[item as usize] = k as u32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pops_in_time_order_with_ties_by_index() {
+        let mut q = EventQueue::new(6);
+        for (i, t) in [3.0, 1.0, 2.0, 1.0, 5.0, 0.5].iter().enumerate() {
+            q.schedule(i, *t);
+        }
+        let mut order = Vec::new();
+        while let Some((i, t)) = q.peek() {
+            if t.is_infinite() {
+                break;
+            }
+            order.push(i);
+            q.schedule(i, f64::INFINITY);
+        }
+        assert_eq!(order, vec![5, 1, 3, 2, 0, 4]);
+    }
+
+    #[test]
+    fn rescheduling_earlier_and_later_keeps_the_minimum() {
+        let mut q = EventQueue::new(100);
+        for i in 0..100 {
+            q.schedule(i, ((i * 37) % 100) as f64);
+        }
+        q.schedule(50, -1.0);
+        assert_eq!(q.peek(), Some((50, -1.0)));
+        q.schedule(50, 1000.0);
+        assert_eq!(q.peek().unwrap().1, 0.0);
+    }
+}
