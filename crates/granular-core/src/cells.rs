@@ -217,7 +217,10 @@ impl Grid {
 
 /// Largest overlap (in σ) among `positions` with radii `radii`, and the pair that has it.
 pub fn largest_overlap(scene: &Scene, positions: &[DVec3], radii: &[f64]) -> (f64, usize, usize) {
-    let mut grid = Grid::new(scene, 2.0 * radii.iter().cloned().fold(0.0, f64::max).max(1e-300));
+    let mut grid = Grid::new(
+        scene,
+        2.0 * radii.iter().cloned().fold(0.0, f64::max).max(1e-300),
+    );
     grid.fill(positions);
     let mut worst = (0.0, 0, 0);
     for i in 0..positions.len() {

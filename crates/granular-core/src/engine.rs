@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::plate::{contact_tolerance, Drive};
 use crate::queue::EventQueue;
 use crate::scene::{Scene, Side, Vertical};
@@ -27,13 +27,22 @@ const REORIGIN_AFTER: f64 = 1024.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Kind {
     Nothing,
-    Pair { partner: u32, partner_counter: u32 },
+    Pair {
+        partner: u32,
+        partner_counter: u32,
+    },
     Plate,
     Lid,
     /// A side wall: axis 0 or 1, at the low (`upper == false`) or high end.
-    Wall { axis: u8, upper: bool },
+    Wall {
+        axis: u8,
+        upper: bool,
+    },
     /// Leaving the current cell along `axis`, upwards or downwards.
-    Cross { axis: u8, upper: bool },
+    Cross {
+        axis: u8,
+        upper: bool,
+    },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -117,6 +126,8 @@ pub struct Simulation {
     epoch: f64,
     counters: Counters,
     diagnostics: Diagnostics,
+    /// Σ (r_i − r_j)·J_i over every pair collision: the collisional part of the pressure.
+    pair_virial: f64,
     // Fixed for the run, unpacked from the scene:
     gravity: f64,
     drive: Option<Drive>,
@@ -190,6 +201,7 @@ impl Simulation {
             epoch: 0.0,
             counters: Counters::default(),
             diagnostics: Diagnostics::default(),
+            pair_virial: 0.0,
             gravity: scene.gravity,
             drive,
             lid,
@@ -224,7 +236,11 @@ impl Simulation {
     /// Processes events up to absolute time `until` (which may be +∞), at most `max_events`
     /// of them. On reaching `until` the clock is set to it; states stay lazy, so stopping
     /// changes nothing in the trajectory.
-    pub fn advance(&mut self, until: f64, max_events: u64) -> Progress {
+    ///
+    /// Fails with [`Error::Stalled`] instead of hanging when grains are jammed so that events
+    /// repeat without time advancing (a row of touching grains pressed between walls); the
+    /// simulation is left at that instant.
+    pub fn advance(&mut self, until: f64, max_events: u64) -> Result<Progress> {
         self.dispatch(|s| s.run(until, max_events))
     }
 
@@ -245,7 +261,7 @@ impl Simulation {
     pub fn time_after_cycles(&self, cycles: f64) -> Result<f64> {
         crate::error::check_non_negative("cycles", cycles)?;
         let drive = self.drive.ok_or_else(|| {
-            crate::error::Error::invalid("cycles", cycles, "needs a driven plate; give time= instead")
+            Error::invalid("cycles", cycles, "needs a driven plate; give time= instead")
         })?;
         Ok(self.time() + cycles * drive.period())
     }
@@ -265,6 +281,12 @@ impl Simulation {
 
     pub fn is_rough(&self) -> bool {
         self.rough
+    }
+
+    /// Σ (r_i − r_j)·J_i over every pair collision since t = 0 (J_i the impulse on i). The
+    /// collisional pressure over a window of length Δt is ΔΣ / (3 V Δt).
+    pub fn pair_virial(&self) -> f64 {
+        self.pair_virial
     }
 
     pub fn drive(&self) -> Option<Drive> {
@@ -349,9 +371,7 @@ impl Simulation {
 
     /// Total linear momentum now.
     pub fn momentum(&self) -> DVec3 {
-        (0..self.n())
-            .map(|i| self.mass(i) * self.velocity(i))
-            .sum()
+        (0..self.n()).map(|i| self.mass(i) * self.velocity(i)).sum()
     }
 
     /// Largest overlap of any two grains now, and the pair (a check, O(N)).
@@ -375,7 +395,7 @@ impl Simulation {
         grain_wall.validate("grain_wall")?;
         let rough = !(grain_grain.is_smooth() && grain_wall.is_smooth());
         if rough && !self.rough {
-            return Err(crate::error::Error::invalid(
+            return Err(Error::invalid(
                 "friction",
                 grain_grain.friction.max(grain_wall.friction),
                 "a scene built smooth carries no angular velocities; build it rough to add friction later",
@@ -411,7 +431,7 @@ impl Dyn<'_> {
         }
     }
 
-    fn run(&mut self, until: f64, max_events: u64) -> Progress {
+    fn run(&mut self, until: f64, max_events: u64) -> Result<Progress> {
         match self {
             Dyn::A(e) => e.run(until, max_events),
             Dyn::B(e) => e.run(until, max_events),
@@ -428,22 +448,35 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
     }
 
-    fn run(&mut self, until: f64, max_events: u64) -> Progress {
+    fn run(&mut self, until: f64, max_events: u64) -> Result<Progress> {
         let mut until_local = until - self.sim.epoch;
         let mut done = 0u64;
+        let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
+        let mut same_instant = 0u64;
         loop {
             let Some((i, t)) = self.sim.queue.peek() else {
                 self.sim.now = self.sim.now.max(until_local);
-                return Progress::ReachedTime;
+                return Ok(Progress::ReachedTime);
             };
             if t > until_local || t == f64::INFINITY {
                 if until_local.is_finite() {
                     self.sim.now = until_local;
                 }
-                return Progress::ReachedTime;
+                return Ok(Progress::ReachedTime);
             }
             if done >= max_events {
-                return Progress::EventBudgetUsed;
+                return Ok(Progress::EventBudgetUsed);
+            }
+            if t == self.sim.now {
+                same_instant += 1;
+                if same_instant > stall_limit {
+                    return Err(Error::Stalled {
+                        time: self.sim.epoch + t,
+                        events: same_instant,
+                    });
+                }
+            } else {
+                same_instant = 0;
             }
             if t > REORIGIN_AFTER {
                 let shift = self.reorigin(t);
@@ -473,7 +506,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 Kind::Plate => self.hit_plate(i),
                 Kind::Lid => self.hit_flat_wall(i, 2, true),
                 Kind::Wall { axis, upper } => self.hit_flat_wall(i, axis as usize, upper),
-                Kind::Nothing => unreachable!("only events at +∞ are empty, and those end the loop"),
+                Kind::Nothing => {
+                    unreachable!("only events at +∞ are empty, and those end the loop")
+                }
             }
         }
     }
@@ -483,7 +518,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &mut *self.sim;
         let period = sim.drive.map_or(1.0, |d| d.period());
         let shift = (t / period).floor() * period;
-        for x in sim.grains.t.iter_mut().chain(sim.grains.last_collision.iter_mut()) {
+        for x in sim
+            .grains
+            .t
+            .iter_mut()
+            .chain(sim.grains.last_collision.iter_mut())
+        {
             *x -= shift;
         }
         for e in sim.events.iter_mut() {
@@ -644,14 +684,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if let Some(drive) = sim.drive {
             if sim.grid.axes[2].lower(k[2]) - r <= drive.max_height() {
                 let limit = best.time.min(now + 1e300);
-                if let Some(t) = drive.first_contact(
-                    sim.gravity,
-                    now,
-                    p.z - r,
-                    v.z,
-                    sim.rest_speed,
-                    limit,
-                ) {
+                if let Some(t) =
+                    drive.first_contact(sim.gravity, now, p.z - r, v.z, sim.rest_speed, limit)
+                {
                     if t < best.time {
                         best = Event {
                             time: t,
@@ -738,6 +773,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             elastic,
         );
         let sim = &mut *self.sim;
+        sim.pair_virial += dr.dot(out.impulse);
         let g = &mut sim.grains;
         g.velocity[i] += out.dv1;
         g.velocity[j] += out.dv2;
@@ -779,7 +815,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let gap = g.position[i].z - g.radius[i] - zp;
         let approach = g.velocity[i].z - up;
         let rest = self.sim.rest_speed;
-        if gap > contact_tolerance(now, approach) || approach >= rest {
+        if gap > contact_tolerance(now, approach) || approach >= 0.5 * rest {
             // A re-check time from the solver: nothing touches yet.
             self.predict(i);
             return;

@@ -28,6 +28,9 @@ pub enum Error {
         position: [f64; 3],
         reason: String,
     },
+    /// Events repeat at one instant without end: grains are jammed.
+    #[error("the run is stuck at t = {time}: {events} events without time advancing; grains are jammed (a row of touching grains pressed between walls or the plate?)")]
+    Stalled { time: f64, events: u64 },
     /// A scene text that cannot be read.
     #[error("cannot read scene: {0}")]
     Format(String),

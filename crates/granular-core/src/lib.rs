@@ -8,7 +8,7 @@
 //! use granular_core::{presets, Simulation};
 //! let scene = presets::elastic_gas(500, 0.3, 1).unwrap();
 //! let mut sim = Simulation::new(scene).unwrap();
-//! sim.advance(1.0, u64::MAX);
+//! sim.advance(1.0, u64::MAX).unwrap();
 //! assert!(sim.counters().pair_collisions > 0);
 //! ```
 

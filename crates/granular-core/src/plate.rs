@@ -139,7 +139,8 @@ impl Drive {
         for _ in 0..MAX_ITERATIONS {
             let (h, dh) = gap(t);
             if h <= contact_tolerance(t, dh) {
-                if dh < rest_speed {
+                // Half the rest speed: a grain just lifted off at the rest speed is leaving.
+                if dh < 0.5 * rest_speed {
                     return Some(t);
                 }
                 // Touching but separating faster than the rest speed: h keeps growing for at
@@ -211,7 +212,10 @@ mod tests {
             match (found, fine) {
                 (Some(t), Some(ts)) => {
                     let dt = t_end / 400_000.0;
-                    assert!(t <= ts + 1e-12 && t >= ts - dt - 1e-9, "found {t}, scan {ts}");
+                    assert!(
+                        t <= ts + 1e-12 && t >= ts - dt - 1e-9,
+                        "found {t}, scan {ts}"
+                    );
                     let gap = bottom0 + t * (vz0 - 0.5 * t) - d.height(t);
                     assert!(gap >= -1e-12, "root inside the plate: gap {gap}");
                 }

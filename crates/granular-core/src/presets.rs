@@ -16,7 +16,11 @@ pub fn elastic_gas(n: usize, packing_fraction: f64, seed: u64) -> Result<Scene> 
     }
     check_range("packing_fraction", packing_fraction, 1e-9, 0.74)?;
     if packing_fraction == 0.0 {
-        return Err(Error::invalid("packing_fraction", 0, "must be greater than 0"));
+        return Err(Error::invalid(
+            "packing_fraction",
+            0,
+            "must be greater than 0",
+        ));
     }
     let side = (n as f64 * PI / 6.0 / packing_fraction).cbrt();
     let mut rng = Rng::new(seed);
@@ -66,7 +70,12 @@ fn fcc_sites(n: usize, side: f64, packing_fraction: f64) -> Result<Vec<[f64; 3]>
             ),
         ));
     }
-    let basis = [[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]];
+    let basis = [
+        [0.0, 0.0, 0.0],
+        [0.5, 0.5, 0.0],
+        [0.5, 0.0, 0.5],
+        [0.0, 0.5, 0.5],
+    ];
     let total = 4 * m * m * m;
     let site = |k: usize| {
         let b = basis[k % 4];
@@ -156,7 +165,11 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
     for (name, value) in [("lx", p.lx), ("ly", p.ly)] {
         check_positive(name, value)?;
         if value < 3.0 {
-            return Err(Error::invalid(name, value, "a periodic side must be at least 3 diameters"));
+            return Err(Error::invalid(
+                name,
+                value,
+                "a periodic side must be at least 3 diameters",
+            ));
         }
     }
     check_positive("depth", p.depth)?;
@@ -167,7 +180,11 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
     check_range("beta0", p.beta0, -1.0, 1.0)?;
     let n = (p.depth * p.lx * p.ly).round() as usize;
     if n == 0 {
-        return Err(Error::invalid("depth", p.depth, "holds no grain in this area"));
+        return Err(Error::invalid(
+            "depth",
+            p.depth,
+            "holds no grain in this area",
+        ));
     }
     let gravity = 1.0;
     let frequency = p.f_star * (gravity / p.depth).sqrt();
@@ -227,7 +244,10 @@ fn layer_lattice(n: usize, lx: f64, ly: f64, rng: &mut Rng) -> (Vec<[f64; 3]>, u
         let mut wobble = |s: f64| jitter(s) * (2.0 * rng.uniform() - 1.0);
         let x = (ix as f64 + 0.5) * sx + wobble(sx);
         let y = (iy as f64 + 0.5) * sy + wobble(sy);
-        let z = 0.5 + 0.5 * (LATTICE_SPACING - 1.0) + layer as f64 * LATTICE_SPACING + wobble(LATTICE_SPACING).abs();
+        let z = 0.5
+            + 0.5 * (LATTICE_SPACING - 1.0)
+            + layer as f64 * LATTICE_SPACING
+            + wobble(LATTICE_SPACING).abs();
         positions.push([x.rem_euclid(lx), y.rem_euclid(ly), z]);
     }
     (positions, layers)

@@ -30,7 +30,9 @@ impl EventQueue {
     /// The grain with the earliest event, and its time.
     #[inline]
     pub fn peek(&self) -> Option<(usize, f64)> {
-        self.heap.first().map(|&i| (i as usize, self.time[i as usize]))
+        self.heap
+            .first()
+            .map(|&i| (i as usize, self.time[i as usize]))
     }
 
     pub fn time(&self, i: usize) -> f64 {

@@ -89,9 +89,11 @@ impl Default for Collapse {
     }
 }
 
-/// Default t_c in units of √(σ/g): about 10 µs for the seed's 165 µm grains, the order of a
-/// real contact's duration.
-pub const DEFAULT_CONTACT_TIME: f64 = 1e-3;
+/// Default t_c in units of √(σ/g) (about 40 ns for the seed's 165 µm grains): small enough
+/// that about 0.6% of the collisions of the seed's quasi-2d layer at Γ = 3 are made elastic
+/// (0.06% at 1e-6, 4% at 1e-4); a layer at rest then costs about 1/t_c events per grain and
+/// unit time.
+pub const DEFAULT_CONTACT_TIME: f64 = 1e-5;
 
 /// The grains: species index, position, velocity and (for rough scenes) angular velocity.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -180,7 +182,12 @@ impl Scene {
         for (k, s) in self.species.iter().enumerate() {
             check_positive(&format!("species[{k}].diameter"), s.diameter)?;
             check_positive(&format!("species[{k}].mass"), s.mass)?;
-            check_range(&format!("species[{k}].inertia_factor"), s.inertia_factor, 0.0, 1.0)?;
+            check_range(
+                &format!("species[{k}].inertia_factor"),
+                s.inertia_factor,
+                0.0,
+                1.0,
+            )?;
             if s.inertia_factor == 0.0 && self.is_rough() {
                 return Err(Error::invalid(
                     format!("species[{k}].inertia_factor"),
@@ -198,7 +205,11 @@ impl Scene {
             check_non_negative("collapse.contact_time", self.collapse.contact_time)?;
         }
         let sigma_max = self.max_diameter();
-        let names = ["container.size[0]", "container.size[1]", "container.size[2]"];
+        let names = [
+            "container.size[0]",
+            "container.size[1]",
+            "container.size[2]",
+        ];
         for (axis, name) in names.iter().enumerate() {
             check_positive(name, self.container.size[axis])?;
         }
@@ -236,14 +247,21 @@ impl Scene {
                     ));
                 }
                 if self.drive.is_some() {
-                    return Err(Error::invalid("drive", "set", "a drive needs a plate (container.z)"));
+                    return Err(Error::invalid(
+                        "drive",
+                        "set",
+                        "a drive needs a plate (container.z)",
+                    ));
                 }
             }
             Vertical::Plate { lid } => {
-                let drive = self
-                    .drive
-                    .as_ref()
-                    .ok_or_else(|| Error::invalid("drive", "none", "a plate needs a drive (amplitude 0 for a still plate)"))?;
+                let drive = self.drive.as_ref().ok_or_else(|| {
+                    Error::invalid(
+                        "drive",
+                        "none",
+                        "a plate needs a drive (amplitude 0 for a still plate)",
+                    )
+                })?;
                 drive.validate()?;
                 if let Some(lid) = lid {
                     let lowest = drive.max_height() + sigma_max;
@@ -266,7 +284,12 @@ impl Scene {
         if g.species.len() != n || g.velocities.len() != n {
             return Err(Error::invalid(
                 "grains",
-                format!("{} positions, {} velocities, {} species", n, g.velocities.len(), g.species.len()),
+                format!(
+                    "{} positions, {} velocities, {} species",
+                    n,
+                    g.velocities.len(),
+                    g.species.len()
+                ),
                 "one position, velocity and species per grain",
             ));
         }
@@ -290,14 +313,26 @@ impl Scene {
             }
             let finite = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
             if !finite(&g.positions[i]) {
-                return Err(Error::invalid(format!("positions[{i}]"), format!("{:?}", g.positions[i]), "must be finite"));
+                return Err(Error::invalid(
+                    format!("positions[{i}]"),
+                    format!("{:?}", g.positions[i]),
+                    "must be finite",
+                ));
             }
             if !finite(&g.velocities[i]) {
-                return Err(Error::invalid(format!("velocities[{i}]"), format!("{:?}", g.velocities[i]), "must be finite"));
+                return Err(Error::invalid(
+                    format!("velocities[{i}]"),
+                    format!("{:?}", g.velocities[i]),
+                    "must be finite",
+                ));
             }
             if let Some(w) = &g.angular_velocities {
                 if !finite(&w[i]) {
-                    return Err(Error::invalid(format!("angular_velocities[{i}]"), format!("{:?}", w[i]), "must be finite"));
+                    return Err(Error::invalid(
+                        format!("angular_velocities[{i}]"),
+                        format!("{:?}", w[i]),
+                        "must be finite",
+                    ));
                 }
             }
             self.check_inside(i)?;

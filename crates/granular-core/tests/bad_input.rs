@@ -1,0 +1,177 @@
+//! Hard case 9: every kind of bad input is a typed error naming the field and the value,
+//! raised before anything runs.
+
+mod common;
+
+use granular_core::presets::{elastic_gas, vibrated_layer, VibratedLayer};
+use granular_core::{Error, Scene, Simulation, Vertical};
+
+fn assert_names(result: Result<impl std::fmt::Debug, Error>, field: &str, value: &str) {
+    let err = result.expect_err("bad input was accepted");
+    let text = err.to_string();
+    assert!(text.contains(field), "'{text}' does not name {field}");
+    assert!(
+        text.contains(value),
+        "'{text}' does not give the value {value}"
+    );
+}
+
+fn layer_with(change: impl Fn(&mut VibratedLayer)) -> Result<Scene, Error> {
+    let mut p = VibratedLayer {
+        lx: 10.0,
+        ly: 10.0,
+        depth: 2.0,
+        ..VibratedLayer::default()
+    };
+    change(&mut p);
+    vibrated_layer(&p)
+}
+
+#[test]
+fn preset_parameters_out_of_range_are_named_with_their_value() {
+    assert_names(layer_with(|p| p.restitution = 1.5), "restitution", "1.5");
+    assert_names(
+        layer_with(|p| p.restitution = f64::NAN),
+        "restitution",
+        "NaN",
+    );
+    assert_names(layer_with(|p| p.friction = -1.0), "friction", "-1");
+    assert_names(layer_with(|p| p.beta0 = 2.0), "beta0", "2");
+    assert_names(layer_with(|p| p.depth = 0.0), "depth", "0");
+    assert_names(layer_with(|p| p.depth = -3.0), "depth", "-3");
+    assert_names(layer_with(|p| p.gamma = -1.0), "gamma", "-1");
+    assert_names(layer_with(|p| p.f_star = 0.0), "f_star", "0");
+    assert_names(layer_with(|p| p.lx = 1.0), "lx", "1");
+    assert_names(elastic_gas(100, 0.9, 1), "packing_fraction", "0.9");
+    assert_names(elastic_gas(100, f64::NAN, 1), "packing_fraction", "NaN");
+    assert_names(elastic_gas(1, 0.3, 1), "n", "1");
+}
+
+#[test]
+fn an_impossible_packing_is_refused() {
+    // 1000 grains cannot start on a lattice at φ = 0.72 (only n = 4m³ reaches that).
+    assert_names(elastic_gas(1000, 0.72, 1), "packing_fraction", "0.72");
+}
+
+#[test]
+fn bad_scene_fields_are_named() {
+    let good = layer_with(|_| {}).unwrap();
+    let check = |change: &dyn Fn(&mut Scene), field: &str, value: &str| {
+        let mut s = good.clone();
+        change(&mut s);
+        assert_names(Simulation::new(s), field, value);
+    };
+    check(
+        &|s| s.species[0].diameter = f64::NAN,
+        "species[0].diameter",
+        "NaN",
+    );
+    check(
+        &|s| s.species[0].diameter = -1.0,
+        "species[0].diameter",
+        "-1",
+    );
+    check(&|s| s.species[0].mass = 0.0, "species[0].mass", "0");
+    check(
+        &|s| s.grain_grain.restitution = 1.2,
+        "grain_grain.restitution",
+        "1.2",
+    );
+    check(
+        &|s| s.grain_wall.restitution = -0.1,
+        "grain_wall.restitution",
+        "-0.1",
+    );
+    check(
+        &|s| s.grain_grain.friction = -0.5,
+        "grain_grain.friction",
+        "-0.5",
+    );
+    check(
+        &|s| s.collapse.contact_time = 0.0,
+        "collapse.contact_time",
+        "0",
+    );
+    check(&|s| s.gravity = -1.0, "gravity", "-1");
+    check(&|s| s.drive = None, "drive", "none");
+    check(
+        &|s| s.drive.as_mut().unwrap().frequency = 0.0,
+        "drive.frequency",
+        "0",
+    );
+    check(
+        &|s| s.grains.positions[3][2] = f64::INFINITY,
+        "positions[3]",
+        "inf",
+    );
+    check(
+        &|s| s.grains.velocities[2][0] = f64::NAN,
+        "velocities[2]",
+        "NaN",
+    );
+    check(
+        &|s| s.container.z = Vertical::Plate { lid: Some(0.5) },
+        "lid",
+        "0.5",
+    );
+}
+
+#[test]
+fn overlapping_grains_grains_outside_and_a_lid_below_the_layer_are_refused() {
+    let good = layer_with(|_| {}).unwrap();
+    let mut s = good.clone();
+    s.grains.positions[1] = s.grains.positions[0];
+    s.grains.positions[1][0] += 0.5;
+    let err = Simulation::new(s).unwrap_err();
+    assert!(matches!(err, Error::Overlap { .. }), "{err}");
+    assert!(err.to_string().contains("overlap"));
+
+    let mut s = good.clone();
+    s.grains.positions[0][2] = 0.2;
+    let err = Simulation::new(s).unwrap_err();
+    assert!(
+        matches!(err, Error::OutsideContainer { grain: 0, .. }),
+        "{err}"
+    );
+
+    let mut s = good.clone();
+    s.grains.positions[0][0] = 10.5;
+    assert!(matches!(
+        Simulation::new(s).unwrap_err(),
+        Error::OutsideContainer { .. }
+    ));
+
+    let mut s = good.clone();
+    let top = s.grains.positions.iter().map(|p| p[2]).fold(0.0, f64::max);
+    let lid = top - 0.2;
+    s.container.z = Vertical::Plate { lid: Some(lid) };
+    let err = Simulation::new(s).unwrap_err();
+    assert!(
+        err.to_string().contains("lid") || err.to_string().contains("outside"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_malformed_scene_text_is_a_format_error() {
+    assert!(matches!(
+        Scene::from_toml("gravity = 'a'"),
+        Err(Error::Format(_))
+    ));
+    assert!(matches!(Scene::from_json("{"), Err(Error::Format(_))));
+    let good = layer_with(|_| {}).unwrap();
+    let text = good
+        .to_toml()
+        .unwrap()
+        .replace("restitution = 0.7", "restitution = 7.0");
+    assert_names(Scene::from_toml(&text), "restitution", "7");
+}
+
+#[test]
+fn scenes_round_trip_through_toml_and_json() {
+    let scene = layer_with(|_| {}).unwrap();
+    assert_eq!(Scene::from_toml(&scene.to_toml().unwrap()).unwrap(), scene);
+    assert_eq!(Scene::from_json(&scene.to_json().unwrap()).unwrap(), scene);
+    let gas = elastic_gas(200, 0.2, 4).unwrap();
+    assert_eq!(Scene::from_toml(&gas.to_toml().unwrap()).unwrap(), gas);
+}

@@ -1,0 +1,275 @@
+//! The hard cases of the stability suite (DESIGN.md §4, numbers 1, 2, 3, 4, 6): each finishes
+//! in bounded events and time, with no overlap beyond 1e-9σ and no grain lost.
+//!
+//! Resting grains are the hard part: e(vn) → 1 does not end a Zeno sequence (speeds shrink
+//! like k^(-4/3), whose bounce times sum to a finite time), so a grain on the plate is lifted
+//! off at the rest speed ½(g + Aω²)t_c, and collisions within t_c of a previous one are
+//! elastic. A resting grain then costs about 1/t_c events per unit time: the bound below.
+
+mod common;
+
+use granular_core::{
+    presets, Collapse, Container, Drive, Material, Scene, Side, Simulation, Species, Vertical,
+};
+
+const CONTACT_TIME: f64 = 1e-3;
+
+/// Events per grain and unit time allowed for a layer at rest: a few contacts per t_c.
+fn resting_event_bound(sim: &Simulation, duration: f64) -> u64 {
+    (20.0 * sim.n() as f64 * duration / CONTACT_TIME) as u64
+}
+
+fn resting_layer(gamma: f64) -> Simulation {
+    let mut scene = common::layer(6.0, 6.0, 2.0, gamma, 0.3, 0.7);
+    scene.collapse.contact_time = CONTACT_TIME;
+    Simulation::new(scene).unwrap()
+}
+
+#[test]
+fn case_1_a_layer_on_a_still_plate_comes_to_rest_in_bounded_events() {
+    let mut sim = resting_layer(0.0);
+    let duration = 40.0;
+    let (pair, plate) = common::run_checked(&mut sim, duration, 80);
+    let events = sim.counters().events;
+    let (kinetic, _) = sim.kinetic_energy();
+    println!(
+        "Γ = 0: {events} events, kinetic energy {kinetic:.2e}, overlap {pair:.1e}/{plate:.1e}"
+    );
+    assert!(events < resting_event_bound(&sim, duration));
+    assert!(pair < 1e-9 && plate < 1e-9);
+    // At rest: what is left is the resting-contact jitter, speeds of order g·t_c.
+    // Collapse protection leaves the grains rattling in their cages with collisions about t_c
+    // apart: a few 1e-5 mgσ per grain at t_c = 1e-3, against 0.02 mgσ at the start.
+    assert!(
+        kinetic / (sim.n() as f64) < 1e-3,
+        "still moving: {kinetic:e}"
+    );
+}
+
+#[test]
+fn case_1_a_layer_below_gamma_1_never_lifts_off() {
+    let mut sim = resting_layer(0.8);
+    let layer = sim.n();
+    assert!(layer > 50);
+    let drive = sim.drive().unwrap();
+    // Let it settle, then watch the lowest grain ride the plate for ten cycles.
+    sim.advance(5.0 * drive.period(), u64::MAX).unwrap();
+    let t0 = sim.time();
+    let mut highest_gap = 0.0f64;
+    for k in 1..=200 {
+        sim.advance(t0 + 10.0 * drive.period() * k as f64 / 200.0, u64::MAX)
+            .unwrap();
+        let snap = granular_core::Snapshot::of(&sim);
+        let lowest = (0..sim.n())
+            .map(|i| snap.positions[3 * i + 2] - 0.5 * snap.diameters[i])
+            .fold(f64::INFINITY, f64::min);
+        highest_gap = highest_gap.max(lowest - snap.plate_height);
+        assert!(sim.largest_overlap().0 < 1e-9 && sim.largest_plate_overlap() < 1e-9);
+    }
+    println!(
+        "Γ = 0.8: largest gap under the layer {highest_gap:.2e}, {:?}",
+        sim.counters()
+    );
+    assert!(
+        highest_gap < 1e-3,
+        "the layer left the plate by {highest_gap}"
+    );
+    assert!(sim.counters().events < resting_event_bound(&sim, sim.time()));
+}
+
+/// One grain dropped from height 1 with e0 = 0.1 on a plate with Γ = `gamma`.
+fn dropped_ball(gamma: f64) -> Simulation {
+    let mut scene = common::layer(6.0, 6.0, 1.0, gamma, 0.3, 0.1);
+    scene.collapse.contact_time = CONTACT_TIME;
+    let scene = scene.with_grains(vec![[3.0, 3.0, 1.5]], None).unwrap();
+    Simulation::new(scene).unwrap()
+}
+
+#[test]
+fn case_2_a_ball_with_e0_0_1_comes_to_rest_on_a_still_plate_and_stays() {
+    let mut sim = dropped_ball(0.0);
+    sim.advance(20.0, u64::MAX).unwrap();
+    let rest_height = CONTACT_TIME * CONTACT_TIME / 8.0;
+    let mut highest = 0.0f64;
+    for k in 1..=1000 {
+        sim.advance(20.0 + 0.01 * k as f64, u64::MAX).unwrap();
+        highest = highest.max(sim.position(0).z - 0.5);
+        assert!(sim.position(0).z - 0.5 >= -1e-12);
+    }
+    println!("still plate: {:?}, highest {highest:.3e}", sim.counters());
+    assert!(
+        highest <= rest_height * (1.0 + 1e-6),
+        "bounces to {highest:e}"
+    );
+    assert!(sim.counters().resting_lifts > 0);
+    assert!(sim.counters().events < (3.0 * sim.time() / CONTACT_TIME) as u64);
+}
+
+#[test]
+fn case_2_a_ball_at_rest_rides_a_plate_shaken_below_gamma_1() {
+    let mut sim = dropped_ball(0.8);
+    let drive = sim.drive().unwrap();
+    sim.advance(5.0 * drive.period(), u64::MAX).unwrap();
+    let t0 = sim.time();
+    let (mut gap, mut speed) = (0.0f64, 0.0f64);
+    for k in 1..=2000 {
+        sim.advance(t0 + 5.0 * drive.period() * k as f64 / 2000.0, u64::MAX)
+            .unwrap();
+        let (zp, vp) = sim.plate();
+        gap = gap.max(sim.position(0).z - 0.5 - zp);
+        speed = speed.max((sim.velocity(0).z - vp).abs());
+        assert!(sim.position(0).z - 0.5 - zp >= -1e-9);
+    }
+    // Lifted at ½(g + Aω²)t_c and pulled back by at least (1 − Γ)g.
+    let lift = 0.5 * (1.0 + drive.acceleration_bound()) * CONTACT_TIME;
+    println!("Γ = 0.8: gap {gap:.2e}, relative speed {speed:.2e} (lift {lift:.2e})");
+    assert!(gap <= lift * lift / (2.0 * 0.2) * 1.01, "gap {gap:e}");
+    assert!(speed <= 1.01 * lift, "relative speed {speed:e}");
+}
+
+#[test]
+fn case_3_gamma_just_above_1_and_gamma_90_at_high_frequency() {
+    for (gamma, f_star, depth, cycles) in [(1.05, 0.3, 3.0, 6.0), (90.0, 4.0, 2.0, 40.0)] {
+        let mut scene = common::layer(10.0, 10.0, depth, gamma, f_star, 0.7);
+        scene.collapse.contact_time = CONTACT_TIME;
+        let mut sim = Simulation::new(scene).unwrap();
+        let duration = cycles * sim.drive().unwrap().period();
+        let (pair, plate) = common::run_checked(&mut sim, duration, 100);
+        println!(
+            "Γ {gamma}: {:?}, overlap {pair:.1e}/{plate:.1e}",
+            sim.counters()
+        );
+        assert!(pair < 1e-9 && plate < 1e-9);
+        assert!(sim.counters().events < resting_event_bound(&sim, duration));
+    }
+}
+
+/// Two unit grains in an elastic periodic box, the second moving at the first with impact
+/// parameter b.
+fn pair_at_impact_parameter(b: f64) -> Simulation {
+    let scene = presets::elastic_gas(2, 0.001, 1).unwrap();
+    let l = scene.container.size[0];
+    let c = 0.5 * l;
+    let scene = scene
+        .with_grains(
+            vec![[c, c, c], [c - 3.0, c + b, c]],
+            Some(vec![[0.0; 3], [1.0, 0.0, 0.0]]),
+        )
+        .unwrap();
+    Simulation::new(scene).unwrap()
+}
+
+#[test]
+fn case_4_grazing_collisions_happen_exactly_when_the_impact_parameter_is_below_sigma() {
+    for eps in [1e-3, 1e-8, 1e-12, 1e-15] {
+        let mut sim = pair_at_impact_parameter(1.0 - eps);
+        sim.advance(5.0, u64::MAX).unwrap();
+        assert_eq!(sim.counters().pair_collisions, 1, "b = 1 − {eps:e}");
+        let e = sim.kinetic_energy().0;
+        assert!((e - 0.5).abs() < 1e-14, "energy {e}");
+        assert!(sim.diagnostics().largest_pair_overlap < 1e-9);
+    }
+    for eps in [1e-8, 1e-12] {
+        let mut sim = pair_at_impact_parameter(1.0 + eps);
+        sim.advance(5.0, u64::MAX).unwrap();
+        assert_eq!(sim.counters().pair_collisions, 0, "b = 1 + {eps:e}");
+    }
+}
+
+/// A k × k × k simple cubic stack on a still plate, every grain touching its neighbours, the
+/// walls at x = 0 and y = 0 and the plate, with random velocities; the walled box is
+/// `width` wide.
+fn touching_stack(k: usize, width: f64) -> Simulation {
+    let mut positions = Vec::new();
+    let mut velocities = Vec::new();
+    let mut rng = granular_core::rng::Rng::new(5);
+    for ix in 0..k {
+        for iy in 0..k {
+            for iz in 0..k {
+                positions.push([0.5 + ix as f64, 0.5 + iy as f64, 0.5 + iz as f64]);
+                velocities.push([rng.normal(), rng.normal(), rng.normal()]);
+            }
+        }
+    }
+    let scene = Scene {
+        container: Container {
+            size: [width, width, 2.0 * k as f64],
+            x: Side::Walls,
+            y: Side::Walls,
+            z: Vertical::Plate {
+                lid: Some(k as f64 + 2.0),
+            },
+        },
+        gravity: 1.0,
+        drive: Some(Drive::still()),
+        species: vec![Species::unit()],
+        grain_grain: Material::seed_default(),
+        grain_wall: Material::seed_default(),
+        collapse: Collapse {
+            contact_time: CONTACT_TIME,
+        },
+        seed: 5,
+        grains: granular_core::scene::Grains {
+            species: vec![0; positions.len()],
+            positions,
+            velocities,
+            angular_velocities: None,
+        },
+    };
+    Simulation::new(scene).unwrap()
+}
+
+#[test]
+fn case_4_grains_created_exactly_touching_each_other_and_the_walls() {
+    let k = 4;
+    let width = k as f64 + 0.5;
+    let mut sim = touching_stack(k, width);
+    for step in 1..=100 {
+        sim.advance(0.2 * step as f64, u64::MAX).unwrap();
+        assert!(sim.largest_overlap().0 < 1e-9);
+        assert!(sim.largest_plate_overlap() < 1e-9);
+        for i in 0..sim.n() {
+            let p = sim.position(i);
+            for a in 0..2 {
+                assert!(
+                    p[a] >= 0.5 - 1e-9 && p[a] <= width - 0.5 + 1e-9,
+                    "grain {i} through a wall: {p}"
+                );
+            }
+            assert!(
+                p.z <= k as f64 + 1.5 + 1e-9,
+                "grain {i} through the lid: {p}"
+            );
+        }
+    }
+    println!("touching stack: {:?}", sim.counters());
+    assert!(sim.counters().wall_collisions > 0);
+    assert!(sim.counters().events < resting_event_bound(&sim, sim.time()));
+}
+
+#[test]
+fn regression_a_row_jammed_between_two_walls_stops_with_an_error_instead_of_hanging() {
+    // Rows of touching grains exactly as long as the box: the velocity along a row can only
+    // bounce between the walls in zero time.
+    let mut sim = touching_stack(4, 4.0);
+    let err = sim.advance(1.0, u64::MAX).unwrap_err();
+    assert!(matches!(err, granular_core::Error::Stalled { .. }), "{err}");
+    assert!(err.to_string().contains("jammed"));
+}
+
+#[test]
+fn case_6_a_dense_elastic_crystal_near_close_packing() {
+    // 4·7³ grains fill the FCC lattice exactly; φ = 0.72 is 97% of close packing.
+    let n = 4 * 7 * 7 * 7;
+    let mut sim = Simulation::new(presets::elastic_gas(n, 0.72, 2).unwrap()).unwrap();
+    let e0 = sim.kinetic_energy().0;
+    let mut t = 0.0;
+    while (sim.counters().pair_collisions as f64) < 100.0 * n as f64 {
+        t += 0.1;
+        sim.advance(t, u64::MAX).unwrap();
+        assert!(sim.largest_overlap().0 < 1e-9);
+    }
+    let drift = (sim.kinetic_energy().0 - e0).abs() / e0;
+    println!("crystal φ = 0.72: {:?}, drift {drift:.1e}", sim.counters());
+    assert!(drift < 1e-10);
+}
