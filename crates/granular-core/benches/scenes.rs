@@ -1,1 +1,81 @@
-fn main() {}
+//! Criterion benchmarks of the standard scenes (DESIGN.md §7): events per second, with the
+//! error figures of the same run printed beside them (energy drift, largest overlaps).
+//!
+//! `cargo bench -p granular-core` runs them; `cargo test --benches` runs each once.
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use granular_core::presets::{elastic_gas, vibrated_layer, VibratedLayer};
+use granular_core::Simulation;
+
+const EVENTS: u64 = 200_000;
+
+/// An equilibrated simulation to clone for each measured batch.
+fn equilibrated(mut sim: Simulation, warmup_events: u64) -> Simulation {
+    sim.advance(f64::INFINITY, warmup_events).unwrap();
+    sim
+}
+
+fn report(name: &str, start: &Simulation, end: &Simulation, energy: fn(&Simulation) -> f64) {
+    let (e0, e1) = (energy(start), energy(end));
+    let c = end.counters().events - start.counters().events;
+    let d = end.diagnostics();
+    eprintln!(
+        "{name}: {c} events, {} pair collisions, energy change {:+.2e} (relative), largest overlap at contact {:.1e} (pairs) {:.1e} (walls), now {:.1e}",
+        end.counters().pair_collisions - start.counters().pair_collisions,
+        (e1 - e0) / e0,
+        d.largest_pair_overlap,
+        d.largest_wall_overlap,
+        end.largest_overlap().0,
+    );
+}
+
+fn bench_scene(c: &mut Criterion, name: &str, sim: Simulation, energy: fn(&Simulation) -> f64) {
+    let mut once = sim.clone();
+    once.advance(f64::INFINITY, EVENTS).unwrap();
+    report(name, &sim, &once, energy);
+    let mut group = c.benchmark_group(name);
+    group.throughput(Throughput::Elements(EVENTS));
+    group.sample_size(10);
+    group.bench_function("events", |b| {
+        b.iter_batched(
+            || sim.clone(),
+            |mut s| {
+                s.advance(f64::INFINITY, EVENTS).unwrap();
+                s
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    group.finish();
+}
+
+fn kinetic(sim: &Simulation) -> f64 {
+    let (t, r) = sim.kinetic_energy();
+    t + r
+}
+
+fn b1_elastic_gas(c: &mut Criterion) {
+    for phi in [0.30, 0.45] {
+        let sim = Simulation::new(elastic_gas(32_000, phi, 1).unwrap()).unwrap();
+        let sim = equilibrated(sim, 20 * 32_000);
+        bench_scene(
+            c,
+            &format!("B1 elastic gas N=32000 phi={phi}"),
+            sim,
+            kinetic,
+        );
+    }
+}
+
+fn b3_quasi_2d_layer(c: &mut Criterion) {
+    // The seed's quasi-2d layer (section 4.4.1): 200σ × 10σ, 8 900 grains, Γ = 3, f* = 0.3.
+    let sim = Simulation::new(vibrated_layer(&VibratedLayer::default()).unwrap()).unwrap();
+    let sim = equilibrated(sim, 2_000_000);
+    // Inelastic and driven: the energy figure is the change over the batch, not a drift.
+    bench_scene(c, "B3 quasi-2d layer N=8900 gamma=3", sim, |s| {
+        kinetic(s) + s.potential_energy()
+    });
+}
+
+criterion_group!(benches, b1_elastic_gas, b3_quasi_2d_layer);
+criterion_main!(benches);

@@ -52,6 +52,77 @@ pub fn elastic_gas(n: usize, packing_fraction: f64, seed: u64) -> Result<Scene> 
     Ok(scene)
 }
 
+/// Elastic smooth hard spheres at a random, disordered packing fraction up to about 0.63:
+/// random positions in the periodic cube relaxed by repeatedly pushing every overlapping pair
+/// apart along its line of centres (slightly inflated, so that the final grains have gaps),
+/// then thermal velocities as in [`elastic_gas`].
+pub fn random_packing(n: usize, packing_fraction: f64, seed: u64) -> Result<Scene> {
+    check_range("packing_fraction", packing_fraction, 1e-9, 0.63)?;
+    let mut scene = elastic_gas(n, packing_fraction.min(0.5), seed)?;
+    let side = (n as f64 * PI / 6.0 / packing_fraction).cbrt();
+    scene.container.size = [side; 3];
+    let mut rng = Rng::new(seed ^ 0x5EED_0F_0ACC);
+    let mut positions: Vec<glam::DVec3> = (0..n)
+        .map(|_| glam::DVec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * side)
+        .collect();
+    // Pushing apart grains of diameter 1 + 1e-3 until they overlap by less than 1e-3 leaves
+    // unit grains with gaps.
+    let margin = 1e-3;
+    let inflated = 1.0 + margin;
+    let mut grid = crate::cells::Grid::new(&scene, inflated);
+    let mut push = vec![glam::DVec3::ZERO; n];
+    const SWEEPS: usize = 20_000;
+    for sweep in 0..=SWEEPS {
+        if sweep == SWEEPS {
+            return Err(Error::invalid(
+                "packing_fraction",
+                packing_fraction,
+                "did not relax to a packing without overlaps; use at most 0.62",
+            ));
+        }
+        grid.fill(&positions);
+        push.iter_mut().for_each(|p| *p = glam::DVec3::ZERO);
+        let mut worst = 0.0f64;
+        for i in 0..n {
+            grid.for_each_neighbour(grid.cell_of(i), |j, shift| {
+                if j <= i {
+                    return;
+                }
+                let d = positions[i] - (positions[j] + shift);
+                let r = d.length();
+                let overlap = inflated - r;
+                if overlap > 0.0 {
+                    worst = worst.max(overlap);
+                    let normal = if r > 0.0 { d / r } else { glam::DVec3::X };
+                    push[i] += 0.5 * overlap * normal;
+                    push[j] -= 0.5 * overlap * normal;
+                }
+            });
+        }
+        if worst < margin {
+            break;
+        }
+        for (p, dp) in positions.iter_mut().zip(&push) {
+            *p = (*p + *dp).rem_euclid(glam::DVec3::splat(side));
+        }
+    }
+    scene.grains.positions = positions
+        .iter()
+        .map(|p| {
+            let mut a = p.to_array();
+            // rem_euclid can round up to the side itself.
+            a.iter_mut().for_each(|x| {
+                if *x >= side {
+                    *x -= side
+                }
+            });
+            a
+        })
+        .collect();
+    scene.validate()?;
+    Ok(scene)
+}
+
 /// `n` sites of a face-centred cubic lattice filling a periodic cube of side `side`, spread
 /// evenly over the 4m³ sites of the smallest lattice that holds them.
 fn fcc_sites(n: usize, side: f64, packing_fraction: f64) -> Result<Vec<[f64; 3]>> {

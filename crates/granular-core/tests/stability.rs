@@ -273,3 +273,23 @@ fn case_6_a_dense_elastic_crystal_near_close_packing() {
     println!("crystal φ = 0.72: {:?}, drift {drift:.1e}", sim.counters());
     assert!(drift < 1e-10);
 }
+
+#[test]
+fn case_6_a_random_packing_above_0_6() {
+    let n = 2000;
+    let scene = presets::random_packing(n, 0.6, 3).unwrap();
+    let mut sim = Simulation::new(scene).unwrap();
+    let e0 = sim.kinetic_energy().0;
+    let mut t = 0.0;
+    while (sim.counters().pair_collisions as f64) < 50.0 * n as f64 {
+        t += 0.05;
+        sim.advance(t, u64::MAX).unwrap();
+        assert!(sim.largest_overlap().0 < 1e-9);
+    }
+    let drift = (sim.kinetic_energy().0 - e0).abs() / e0;
+    println!(
+        "random packing φ = 0.6: {:?}, drift {drift:.1e}",
+        sim.counters()
+    );
+    assert!(drift < 1e-10);
+}
