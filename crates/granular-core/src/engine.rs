@@ -455,11 +455,11 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut same_instant = 0u64;
         loop {
             let Some((i, t)) = self.sim.queue.peek() else {
-                self.sim.now = self.sim.now.max(until_local);
-                return Ok(Progress::ReachedTime);
+                unreachable!("a validated scene has grains, and each keeps one queue entry");
             };
             if t > until_local || t == f64::INFINITY {
-                if until_local.is_finite() {
+                // The clock only moves forward: an `until` in the past does nothing.
+                if until_local.is_finite() && until_local > self.sim.now {
                     self.sim.now = until_local;
                 }
                 return Ok(Progress::ReachedTime);

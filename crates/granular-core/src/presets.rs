@@ -132,7 +132,8 @@ fn fcc_sites(n: usize, side: f64, packing_fraction: f64) -> Result<Vec<[f64; 3]>
     }
     let a = side / m as f64;
     if a / 2f64.sqrt() < 1.0 {
-        let reachable = PI / 6.0 * n as f64 / (4 * m * m * m) as f64 * 2f64.sqrt().powi(3) / 1.0;
+        // Largest φ with nearest neighbours (a/√2) at contact: π/6 · n / (a³ with a = √2).
+        let reachable = PI / 6.0 * n as f64 / (2.0 * 2f64.sqrt() * (m * m * m) as f64);
         return Err(Error::invalid(
             "packing_fraction",
             packing_fraction,

@@ -281,6 +281,16 @@ impl Scene {
     fn validate_grains(&self) -> Result<()> {
         let g = &self.grains;
         let n = g.positions.len();
+        if n == 0 {
+            return Err(Error::invalid("positions", "0 rows", "at least one grain"));
+        }
+        if n >= u32::MAX as usize {
+            return Err(Error::invalid(
+                "positions",
+                format!("{n} rows"),
+                "fewer than 2³² − 1 grains",
+            ));
+        }
         if g.species.len() != n || g.velocities.len() != n {
             return Err(Error::invalid(
                 "grains",

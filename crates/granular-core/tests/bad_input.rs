@@ -175,3 +175,19 @@ fn scenes_round_trip_through_toml_and_json() {
     let gas = elastic_gas(200, 0.2, 4).unwrap();
     assert_eq!(Scene::from_toml(&gas.to_toml().unwrap()).unwrap(), gas);
 }
+
+#[test]
+fn a_scene_without_grains_is_refused() {
+    let scene = layer_with(|_| {}).unwrap();
+    let err = scene.with_grains(Vec::new(), None).unwrap_err();
+    assert!(err.to_string().contains("positions"), "{err}");
+}
+
+#[test]
+fn advancing_to_a_time_in_the_past_changes_nothing() {
+    let mut sim = Simulation::new(elastic_gas(100, 0.2, 1).unwrap()).unwrap();
+    sim.advance(2.0, u64::MAX).unwrap();
+    let (time, counters) = (sim.time(), sim.counters());
+    sim.advance(1.0, u64::MAX).unwrap();
+    assert_eq!((sim.time(), sim.counters()), (time, counters));
+}

@@ -16,7 +16,8 @@ fn an_elastic_grain_on_a_still_plate_bounces_with_the_exact_period() {
     let mut sim = Simulation::new(scene).unwrap();
     let fall = (2.0 * h).sqrt();
     let mut bounces = Vec::new();
-    while bounces.len() < 200 {
+    // 600 bounces take 2400 time units: the clock is re-origined twice on the way.
+    while bounces.len() < 600 {
         let before = sim.counters().plate_collisions;
         sim.advance(f64::INFINITY, 1).unwrap();
         if sim.counters().plate_collisions > before {

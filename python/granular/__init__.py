@@ -1,0 +1,26 @@
+"""granular: event-driven simulation of frictional, inelastic hard spheres.
+
+Vibrated layers, granular gases and shaken mixtures, simulated exactly between collisions by
+a Rust engine. Units everywhere: grain diameter σ = 1, grain mass m = 1, gravity g = 1, so
+lengths are in σ, velocities in √(gσ) and times in √(σ/g).
+
+    >>> import granular as gr
+    >>> scene = gr.Scene.vibrated_layer(lx=40, ly=6, depth=4, gamma=3.0, f_star=0.3)
+    >>> sim = gr.Simulation(scene)
+    >>> sim.run(cycles=2)
+    >>> snap = sim.snapshot()
+"""
+
+from importlib.metadata import PackageNotFoundError, version as _version
+
+from ._granular import RunError, SceneError
+from .scene import Scene
+from .simulation import Simulation
+from .snapshot import Snapshot
+
+try:
+    __version__ = _version("granular")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0+unknown"
+
+__all__ = ["Scene", "Simulation", "Snapshot", "SceneError", "RunError", "__version__"]

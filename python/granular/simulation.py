@@ -1,0 +1,222 @@
+"""The simulation wrapper: runs a scene for a time, a number of drive cycles or of events.
+
+Runs go in chunks of native calls that release the GIL; between chunks Python handles
+signals, so Ctrl-C raises KeyboardInterrupt between two events and leaves the simulation
+consistent: a later run continues the same trajectory.
+
+Units: σ = 1, m = 1, g = 1 (times in √(σ/g), energies in m g σ).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+from . import _granular
+from .scene import Scene
+from .snapshot import Snapshot
+
+__all__ = ["Simulation"]
+
+#: Most events handled by one native call; bounds the delay before Ctrl-C is seen.
+CHUNK_EVENTS = 200_000
+
+
+class Simulation:
+    """A running event-driven simulation of a :class:`Scene`, starting at time 0.
+
+    The same scene (and seed) gives the same trajectory bit for bit, however the run is cut
+    into calls of :meth:`run` and whatever is observed in between.
+    """
+
+    __slots__ = ("_native", "_scene", "_scene_json")
+
+    def __init__(self, scene: Scene):
+        """Validates ``scene`` and builds the simulation at t = 0 (raises SceneError)."""
+        if isinstance(scene, Scene):
+            native_scene = scene.native
+        elif isinstance(scene, _granular.Scene):
+            native_scene, scene = scene, Scene(scene)
+        else:
+            raise TypeError(f"Simulation() takes a granular.Scene, not {type(scene).__name__}")
+        self._native = _granular.Simulation(native_scene)
+        self._scene = scene
+        self._scene_json: str | None = None
+
+    # ----------------------------------------------------------------------------- running
+
+    def run(
+        self,
+        time: float | None = None,
+        *,
+        cycles: float | None = None,
+        events: int | None = None,
+        progress: bool = False,
+    ) -> None:
+        """Runs for exactly one of: ``time`` (in √(σ/g)), ``cycles`` (drive periods; needs a
+        plate) or ``events`` (events of any kind), counted from now.
+
+        ``progress=True`` shows a tqdm bar in that unit. Ctrl-C raises KeyboardInterrupt
+        within one chunk of events and leaves the simulation usable. Raises
+        :class:`granular.RunError` (a ``RuntimeError``) if grains jam so that events repeat
+        without time advancing.
+        """
+        given = {k: v for k, v in (("time", time), ("cycles", cycles), ("events", events)) if v is not None}
+        if len(given) != 1:
+            got = ", ".join(f"{k}={v!r}" for k, v in given.items()) or "none of them"
+            raise ValueError(f"run() takes exactly one of time=, cycles= or events=; got {got}")
+        (name, value), = given.items()
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"invalid {name} = {value!r}: must be a number")
+        start_time = self._native.time
+        start_events = self._native.counters["events"]
+
+        if name == "events":
+            if not isinstance(value, numbers.Integral) or value < 0:
+                raise ValueError(f"invalid events = {value!r}: must be an integer >= 0")
+            budget = int(value)
+            until = math.inf
+            total, unit = budget, "events"
+        else:
+            value = float(value)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"invalid {name} = {value!r}: must be a finite number >= 0")
+            if name == "time":
+                until = start_time + value
+                total, unit = value, "τ"
+            else:
+                until = self._native.time_after_cycles(value)
+                total, unit = value, "cycles"
+            budget = None
+
+        bar = _progress_bar(progress, total, unit)
+        try:
+            shown = 0.0
+            while True:
+                chunk = CHUNK_EVENTS if budget is None else min(CHUNK_EVENTS, budget)
+                if chunk == 0:
+                    break
+                before = self._native.counters["events"]
+                reached = self._native.advance(until, chunk)
+                done = self._native.counters["events"] - before
+                if bar is not None:
+                    now = self._measure(name, start_time, start_events)
+                    bar.update(now - shown)
+                    shown = now
+                if reached:
+                    break
+                if budget is not None:
+                    budget -= done
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def _measure(self, name: str, start_time: float, start_events: int) -> float:
+        if name == "events":
+            return self._native.counters["events"] - start_events
+        if name == "time":
+            return self._native.time - start_time
+        return (self._native.time - start_time) / self._scene.period
+
+    # ----------------------------------------------------------------------------- state
+
+    @property
+    def scene(self) -> Scene:
+        """The scene the simulation started from."""
+        return self._scene
+
+    @property
+    def time(self) -> float:
+        """Absolute simulated time, in √(σ/g)."""
+        return self._native.time
+
+    @property
+    def cycles(self) -> float | None:
+        """Drive cycles elapsed, time·f (None without a plate)."""
+        return self._native.cycles
+
+    @property
+    def phase(self) -> float:
+        """Drive phase in [0, 1) (0 without a plate)."""
+        return self._native.phase
+
+    @property
+    def plate(self) -> tuple[float, float] | None:
+        """Plate height (σ) and velocity (√(gσ)) now (None without a plate)."""
+        return self._native.plate
+
+    @property
+    def n(self) -> int:
+        """Number of grains."""
+        return self._native.n
+
+    @property
+    def is_rough(self) -> bool:
+        """Whether grains carry angular velocities."""
+        return self._native.is_rough
+
+    @property
+    def pair_virial(self) -> float:
+        """Σ (r_i − r_j)·J_i over every pair collision since t = 0 (length times impulse, in
+        m σ √(gσ)); the collisional pressure over a window Δt is ΔΣ / (3 V Δt)."""
+        return self._native.pair_virial
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Event counts so far: events (all kinds), pair_collisions, plate_collisions,
+        wall_collisions (side walls and lid), cell_crossings, stale_events,
+        protected_collisions (made elastic by collapse protection), resting_lifts."""
+        return self._native.counters
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """Error figures so far: largest_pair_overlap and largest_wall_overlap (σ) at contact."""
+        return self._native.diagnostics
+
+    def kinetic_energy(self) -> tuple[float, float]:
+        """(translational, rotational) kinetic energy now, in m g σ."""
+        return self._native.kinetic_energy()
+
+    def potential_energy(self) -> float:
+        """Gravitational potential energy Σ m g z now, in m g σ."""
+        return self._native.potential_energy()
+
+    def momentum(self) -> tuple[float, float, float]:
+        """Total linear momentum now, in m √(gσ)."""
+        return self._native.momentum()
+
+    def largest_overlap(self) -> tuple[float, int, int]:
+        """Largest overlap of any two grains now, in σ, and the pair (i, j); an O(n) check."""
+        return self._native.largest_overlap()
+
+    def largest_plate_overlap(self) -> float | None:
+        """Largest depth of a grain below the plate now, in σ (≤ 0 when all are above it;
+        None without a plate)."""
+        return self._native.largest_plate_overlap()
+
+    def time_after_cycles(self, cycles: float) -> float:
+        """Absolute time (√(σ/g)) at which ``cycles`` more drive cycles will have elapsed."""
+        return self._native.time_after_cycles(float(cycles))
+
+    def snapshot(self) -> Snapshot:
+        """A self-contained copy of the state now; taking it changes nothing in the run."""
+        if self._scene_json is None:
+            self._scene_json = self._scene.to_json()
+        return Snapshot._from_native(self._native.snapshot(), self._scene_json)
+
+    def __repr__(self) -> str:
+        cycles = "" if self.cycles is None else f", cycles={self.cycles:.6g}"
+        return f"Simulation(n={self.n}, time={self.time:.6g}{cycles}, events={self.counters['events']})"
+
+
+def _progress_bar(progress: bool, total: float, unit: str):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    fmt = None
+    if unit != "events":
+        fmt = "{l_bar}{bar}| {n:.3g}/{total:.3g} " + unit + " [{elapsed}<{remaining}]"
+    return tqdm(total=total, unit=unit, bar_format=fmt, unit_scale=(unit == "events"), dynamic_ncols=True)
+

@@ -1,0 +1,185 @@
+"""Running: the one-of-three duration, determinism, progress bars and Ctrl-C."""
+
+import _thread
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import granular as gr
+
+
+def same_state(a: gr.Simulation, b: gr.Simulation) -> bool:
+    sa, sb = a.snapshot(), b.snapshot()
+    same = (
+        sa.time == sb.time
+        and np.array_equal(sa.positions, sb.positions)
+        and np.array_equal(sa.velocities, sb.velocities)
+        and a.counters == b.counters
+    )
+    if sa.angular_velocities is not None:
+        same = same and np.array_equal(sa.angular_velocities, sb.angular_velocities)
+    return same
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"time": 1.0, "events": 10}, {"time": 1.0, "cycles": 1.0}, {"cycles": 1.0, "events": 10},
+     {"time": 1.0, "cycles": 1.0, "events": 10}],
+)
+def test_run_takes_exactly_one_duration(layer_scene, kwargs):
+    sim = gr.Simulation(layer_scene)
+    with pytest.raises(ValueError, match="exactly one of time=, cycles= or events="):
+        sim.run(**kwargs)
+    assert sim.counters["events"] == 0
+
+
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [({"time": -1.0}, "time"), ({"time": float("nan")}, "time"), ({"time": float("inf")}, "time"),
+     ({"cycles": -2.0}, "cycles"), ({"events": -3}, "events"), ({"events": 1.5}, "events"),
+     ({"time": "1"}, "time")],
+)
+def test_run_rejects_bad_durations(layer_scene, kwargs, name):
+    sim = gr.Simulation(layer_scene)
+    with pytest.raises(ValueError, match=rf"\b{name}\b"):
+        sim.run(**kwargs)
+    assert sim.counters["events"] == 0
+
+
+def test_cycles_need_a_plate(gas_scene):
+    with pytest.raises(ValueError, match=r"cycles.*plate"):
+        gr.Simulation(gas_scene).run(cycles=1.0)
+
+
+def test_run_events_is_exact(gas_scene):
+    sim = gr.Simulation(gas_scene)
+    sim.run(events=1234)
+    assert sim.counters["events"] == 1234
+    sim.run(events=0)
+    assert sim.counters["events"] == 1234
+    sim.run(events=450_000)  # more than one native chunk
+    assert sim.counters["events"] == 451_234
+
+
+def test_run_time_and_cycles_land_on_the_target(layer_scene):
+    sim = gr.Simulation(layer_scene)
+    sim.run(time=2.5)
+    assert sim.time == 2.5
+    sim.run(cycles=1.0)
+    assert sim.time == pytest.approx(2.5 + 1.0 / layer_scene.frequency, rel=1e-14)
+
+
+@pytest.mark.parametrize("which", ["gas", "layer"])
+def test_split_runs_are_bit_identical(gas_scene, layer_scene, which):
+    scene = gas_scene if which == "gas" else layer_scene
+    split, whole = gr.Simulation(scene), gr.Simulation(scene)
+    split.run(time=2.0)
+    split.run(time=3.0)
+    whole.run(time=5.0)
+    assert same_state(split, whole)
+    # a fresh simulation of a freshly built scene with the same seed: the same trajectory
+    rebuilt = (gr.Scene.elastic_gas(n=256, packing_fraction=0.3, seed=3) if which == "gas"
+               else gr.Scene.vibrated_layer(lx=12, ly=4, depth=3, gamma=3.0, f_star=0.3, seed=2))
+    fresh = gr.Simulation(rebuilt)
+    fresh.run(time=5.0)
+    assert same_state(fresh, whole)
+    # event-counted runs split anywhere
+    a, b = gr.Simulation(scene), gr.Simulation(scene)
+    a.run(events=777)
+    a.run(events=2223)
+    b.run(events=3000)
+    assert same_state(a, b)
+
+
+def test_cycles_split_runs_are_bit_identical(layer_scene):
+    split, whole = gr.Simulation(layer_scene), gr.Simulation(layer_scene)
+    split.run(cycles=1)
+    split.run(cycles=1)
+    whole.run(cycles=2)
+    assert same_state(split, whole)
+
+
+def test_observing_mid_run_changes_nothing(layer_scene):
+    observed, plain = gr.Simulation(layer_scene), gr.Simulation(layer_scene)
+    for _ in range(4):
+        observed.run(time=1.0)
+        observed.snapshot()
+        observed.kinetic_energy()
+        observed.potential_energy()
+        observed.momentum()
+        observed.largest_overlap()
+        observed.largest_plate_overlap()
+        observed.diagnostics
+    observed.run(time=1.0)
+    plain.run(time=5.0)
+    assert same_state(observed, plain)
+
+
+def test_other_seed_other_trajectory():
+    a = gr.Simulation(gr.Scene.elastic_gas(n=256, packing_fraction=0.3, seed=3))
+    b = gr.Simulation(gr.Scene.elastic_gas(n=256, packing_fraction=0.3, seed=4))
+    a.run(time=1.0)
+    b.run(time=1.0)
+    assert not np.array_equal(a.snapshot().positions, b.snapshot().positions)
+
+
+def test_progress_bars(layer_scene, capsys):
+    sim = gr.Simulation(layer_scene)
+    sim.run(time=1.0, progress=True)
+    sim.run(cycles=0.5, progress=True)
+    sim.run(events=5000, progress=True)
+    err = capsys.readouterr().err
+    assert "100%" in err and "cycles" in err and "events" in err
+    quiet = gr.Simulation(layer_scene)
+    quiet.run(time=1.0)
+    quiet.run(cycles=0.5)
+    quiet.run(events=5000)
+    assert capsys.readouterr().err == ""
+    assert same_state(sim, quiet)
+
+
+def test_ctrl_c_interrupts_and_leaves_the_simulation_usable():
+    scene = gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=1)
+    sim = gr.Simulation(scene)
+    timer = threading.Timer(0.3, _thread.interrupt_main)
+    start = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sim.run(time=1e6)
+        elapsed = time.perf_counter() - start
+    finally:
+        timer.cancel()
+        timer.join()
+    assert elapsed < 2.5
+    done = sim.counters["events"]
+    assert done > 0 and 0 < sim.time < 1e6
+    assert sim.largest_overlap()[0] < 1e-9
+    sim.run(events=1000)
+    assert sim.counters["events"] == done + 1000
+    # the interrupted run continues the uninterrupted trajectory exactly
+    reference = gr.Simulation(scene)
+    reference.run(events=done + 1000)
+    assert same_state(sim, reference)
+    sim.run(time=0.5)
+    assert sim.counters["events"] > done + 1000
+    assert sim.largest_overlap()[0] < 1e-9
+
+
+def test_jammed_grains_raise_run_error():
+    # four touching grains between two walls exactly four diameters apart: events at one instant
+    text = json.loads(gr.Scene.elastic_gas(n=256, packing_fraction=0.1).to_json())
+    text["container"]["size"] = [4.0, 3.0, 3.0]
+    text["container"]["x"] = "walls"
+    text["grains"] = {
+        "species": [0] * 4,
+        "positions": [[0.5 + k, 1.5, 1.5] for k in range(4)],
+        "velocities": [[1.0, 0.0, 0.0]] + [[0.0, 0.0, 0.0]] * 3,
+    }
+    sim = gr.Simulation(gr.Scene.from_json(json.dumps(text)))
+    with pytest.raises(gr.RunError, match="jammed") as error:
+        sim.run(time=1.0)
+    assert isinstance(error.value, RuntimeError) and not isinstance(error.value, ValueError)
