@@ -92,22 +92,28 @@ pub enum Progress {
     EventBudgetUsed,
 }
 
+/// What a pair prediction reads of a neighbour, in one 64-byte cache line: its position and
+/// velocity at its own time `t`, and its radius.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[repr(C, align(64))]
+pub struct Flight {
+    pub position: DVec3,
+    pub t: f64,
+    pub velocity: DVec3,
+    pub radius: f64,
+}
+
 /// Per-grain state, in arrays.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Grains {
-    /// Position at the grain's own time `t`.
-    pub position: Vec<DVec3>,
-    /// Velocity at the grain's own time `t`.
-    pub velocity: Vec<DVec3>,
+    pub flight: Vec<Flight>,
     /// Angular velocity (empty in a smooth scene).
     pub angular_velocity: Vec<DVec3>,
-    pub t: Vec<f64>,
     /// Bumped whenever the grain's velocity changes; invalidates partners' predictions.
     pub counter: Vec<u32>,
     /// Time of the grain's previous collision, for collapse protection.
     pub last_collision: Vec<f64>,
     pub species: Vec<u32>,
-    pub radius: Vec<f64>,
     pub inv_mass: Vec<f64>,
     pub inv_inertia: Vec<f64>,
 }
@@ -152,8 +158,14 @@ impl Simulation {
         let species = g.species.clone();
         let sp = |i: usize| scene.species[species[i] as usize];
         let grains = Grains {
-            position: g.positions.iter().map(|p| DVec3::from_array(*p)).collect(),
-            velocity: g.velocities.iter().map(|v| DVec3::from_array(*v)).collect(),
+            flight: (0..n)
+                .map(|i| Flight {
+                    position: DVec3::from_array(g.positions[i]),
+                    t: 0.0,
+                    velocity: DVec3::from_array(g.velocities[i]),
+                    radius: sp(i).radius(),
+                })
+                .collect(),
             angular_velocity: if rough {
                 match &g.angular_velocities {
                     Some(w) => w.iter().map(|w| DVec3::from_array(*w)).collect(),
@@ -162,10 +174,8 @@ impl Simulation {
             } else {
                 Vec::new()
             },
-            t: vec![0.0; n],
             counter: vec![0; n],
             last_collision: vec![f64::NEG_INFINITY; n],
-            radius: (0..n).map(|i| sp(i).radius()).collect(),
             inv_mass: (0..n).map(|i| 1.0 / sp(i).mass).collect(),
             inv_inertia: (0..n)
                 .map(|i| {
@@ -180,7 +190,8 @@ impl Simulation {
             species,
         };
         let mut grid = Grid::new(&scene, scene.max_diameter());
-        grid.fill(&grains.position);
+        let positions: Vec<DVec3> = grains.flight.iter().map(|f| f.position).collect();
+        grid.fill(&positions);
         let c = scene.container;
         let (drive, lid) = match c.z {
             Vertical::Plate { lid } => (scene.drive, lid),
@@ -249,7 +260,7 @@ impl Simulation {
     }
 
     pub fn n(&self) -> usize {
-        self.grains.position.len()
+        self.grains.flight.len()
     }
 
     /// Absolute simulated time.
@@ -306,9 +317,9 @@ impl Simulation {
 
     /// Position of grain i now, wrapped into the box along periodic axes.
     pub fn position(&self, i: usize) -> DVec3 {
-        let dt = self.now - self.grains.t[i];
-        let g = &self.grains;
-        let mut p = g.position[i] + g.velocity[i] * dt;
+        let f = &self.grains.flight[i];
+        let dt = self.now - f.t;
+        let mut p = f.position + f.velocity * dt;
         p.z -= 0.5 * self.gravity * dt * dt;
         for a in 0..3 {
             if self.periodic[a] {
@@ -319,8 +330,9 @@ impl Simulation {
     }
 
     pub fn velocity(&self, i: usize) -> DVec3 {
-        let dt = self.now - self.grains.t[i];
-        let mut v = self.grains.velocity[i];
+        let f = &self.grains.flight[i];
+        let dt = self.now - f.t;
+        let mut v = f.velocity;
         v.z -= self.gravity * dt;
         v
     }
@@ -339,7 +351,7 @@ impl Simulation {
     }
 
     pub fn radius(&self, i: usize) -> f64 {
-        self.grains.radius[i]
+        self.grains.flight[i].radius
     }
 
     pub fn mass(&self, i: usize) -> f64 {
@@ -377,14 +389,15 @@ impl Simulation {
     /// Largest overlap of any two grains now, and the pair (a check, O(N)).
     pub fn largest_overlap(&self) -> (f64, usize, usize) {
         let positions: Vec<DVec3> = (0..self.n()).map(|i| self.position(i)).collect();
-        crate::cells::largest_overlap(&self.scene, &positions, &self.grains.radius)
+        let radii: Vec<f64> = self.grains.flight.iter().map(|f| f.radius).collect();
+        crate::cells::largest_overlap(&self.scene, &positions, &radii)
     }
 
     /// Largest depth of any grain below the plate now (≤ 0 when every grain is above it).
     pub fn largest_plate_overlap(&self) -> f64 {
         let (zp, _) = self.plate();
         (0..self.n())
-            .map(|i| zp - (self.position(i).z - self.grains.radius[i]))
+            .map(|i| zp - (self.position(i).z - self.grains.flight[i].radius))
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
@@ -518,12 +531,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &mut *self.sim;
         let period = sim.drive.map_or(1.0, |d| d.period());
         let shift = (t / period).floor() * period;
-        for x in sim
-            .grains
-            .t
-            .iter_mut()
-            .chain(sim.grains.last_collision.iter_mut())
-        {
+        for f in sim.grains.flight.iter_mut() {
+            f.t -= shift;
+        }
+        for x in sim.grains.last_collision.iter_mut() {
             *x -= shift;
         }
         for e in sim.events.iter_mut() {
@@ -538,25 +549,27 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     /// Brings grain i's stored state to the current time.
     #[inline]
     fn advance_grain(&mut self, i: usize) {
-        let g = &mut self.sim.grains;
-        let dt = self.sim.now - g.t[i];
+        let now = self.sim.now;
+        let gravity = self.sim.gravity;
+        let f = &mut self.sim.grains.flight[i];
+        let dt = now - f.t;
         if dt != 0.0 {
-            g.position[i] += g.velocity[i] * dt;
+            f.position += f.velocity * dt;
             if GRAVITY {
-                g.position[i].z -= 0.5 * self.sim.gravity * dt * dt;
-                g.velocity[i].z -= self.sim.gravity * dt;
+                f.position.z -= 0.5 * gravity * dt * dt;
+                f.velocity.z -= gravity * dt;
             }
-            g.t[i] = self.sim.now;
+            f.t = now;
         }
     }
 
     /// Position and velocity of grain j at the current time, without touching its state.
     #[inline]
     fn state_now(&self, j: usize) -> (DVec3, DVec3) {
-        let g = &self.sim.grains;
-        let dt = self.sim.now - g.t[j];
-        let mut p = g.position[j] + g.velocity[j] * dt;
-        let mut v = g.velocity[j];
+        let f = &self.sim.grains.flight[j];
+        let dt = self.sim.now - f.t;
+        let mut p = f.position + f.velocity * dt;
+        let mut v = f.velocity;
         if GRAVITY {
             p.z -= 0.5 * self.sim.gravity * dt * dt;
             v.z -= self.sim.gravity * dt;
@@ -570,8 +583,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &*self.sim;
         let now = sim.now;
         let g = &sim.grains;
-        let (p, v) = (g.position[i], g.velocity[i]);
-        let r = g.radius[i];
+        let Flight {
+            position: p,
+            velocity: v,
+            radius: r,
+            ..
+        } = g.flight[i];
         let cell = sim.grid.cell_of(i);
         let k = sim.grid.coords(cell);
         let mut best = NO_EVENT;
@@ -655,7 +672,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             if b >= 0.0 {
                 return;
             }
-            let contact = sigma_i + g.radius[j];
+            let contact = sigma_i + g.flight[j].radius;
             let c = dr.length_squared() - contact * contact;
             let dt = if c <= 0.0 {
                 0.0
@@ -710,13 +727,13 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if upper {
             if k[a] + 1 == count {
                 k[a] = 0;
-                sim.grains.position[i][a] -= sim.size[a];
+                sim.grains.flight[i].position[a] -= sim.size[a];
             } else {
                 k[a] += 1;
             }
         } else if k[a] == 0 {
             k[a] = count - 1;
-            sim.grains.position[i][a] += sim.size[a];
+            sim.grains.flight[i].position[a] += sim.size[a];
         } else {
             k[a] -= 1;
         }
@@ -735,14 +752,14 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     fn body(&self, i: usize) -> ContactBody {
         let g = &self.sim.grains;
         ContactBody {
-            velocity: g.velocity[i],
+            velocity: g.flight[i].velocity,
             angular_velocity: if ROUGH {
                 g.angular_velocity[i]
             } else {
                 DVec3::ZERO
             },
             inv_mass: g.inv_mass[i],
-            radius: g.radius[i],
+            radius: g.flight[i].radius,
             inv_inertia: g.inv_inertia[i],
         }
     }
@@ -753,14 +770,14 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let elastic = self.protected(i, Some(j));
         let sim = &mut *self.sim;
         let g = &sim.grains;
-        let mut dr = g.position[i] - g.position[j];
+        let mut dr = g.flight[i].position - g.flight[j].position;
         for a in 0..3 {
             if sim.periodic[a] {
                 dr[a] -= sim.size[a] * (dr[a] / sim.size[a]).round();
             }
         }
         let d = dr.length();
-        let overlap = g.radius[i] + g.radius[j] - d;
+        let overlap = g.flight[i].radius + g.flight[j].radius - d;
         if overlap > sim.diagnostics.largest_pair_overlap {
             sim.diagnostics.largest_pair_overlap = overlap;
         }
@@ -775,8 +792,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &mut *self.sim;
         sim.pair_virial += dr.dot(out.impulse);
         let g = &mut sim.grains;
-        g.velocity[i] += out.dv1;
-        g.velocity[j] += out.dv2;
+        g.flight[i].velocity += out.dv1;
+        g.flight[j].velocity += out.dv2;
         if ROUGH {
             g.angular_velocity[i] += out.dw1;
             g.angular_velocity[j] += out.dw2;
@@ -797,7 +814,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let out = collide::<ROUGH>(normal, &self.body(i), &wall, &self.sim.grain_wall, elastic);
         let sim = &mut *self.sim;
         let g = &mut sim.grains;
-        g.velocity[i] += out.dv1;
+        g.flight[i].velocity += out.dv1;
         if ROUGH {
             g.angular_velocity[i] += out.dw1;
         }
@@ -812,8 +829,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let now = self.sim.now;
         let (zp, up) = (drive.height(now), drive.velocity(now));
         let g = &self.sim.grains;
-        let gap = g.position[i].z - g.radius[i] - zp;
-        let approach = g.velocity[i].z - up;
+        let gap = g.flight[i].position.z - g.flight[i].radius - zp;
+        let approach = g.flight[i].velocity.z - up;
         let rest = self.sim.rest_speed;
         if gap > contact_tolerance(now, approach) || approach >= 0.5 * rest {
             // A re-check time from the solver: nothing touches yet.
@@ -829,9 +846,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         // Resting contact: a grain that would stay on the plate leaves it at the rest speed,
         // which bounds the number of contacts per unit time (the Zeno sequence of e(vn) does not).
         let sim = &mut *self.sim;
-        let separation = sim.grains.velocity[i].z - up;
+        let separation = sim.grains.flight[i].velocity.z - up;
         if separation < rest {
-            sim.grains.velocity[i].z = up + rest;
+            sim.grains.flight[i].velocity.z = up + rest;
             sim.counters.resting_lifts += 1;
             if approach >= 0.0 {
                 let g = &mut sim.grains;
@@ -848,7 +865,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         self.advance_grain(i);
         let sim = &*self.sim;
         let g = &sim.grains;
-        let (p, v, r) = (g.position[i], g.velocity[i], g.radius[i]);
+        let Flight {
+            position: p,
+            velocity: v,
+            radius: r,
+            ..
+        } = g.flight[i];
         let far = if a == 2 {
             sim.lid.unwrap_or(f64::INFINITY)
         } else {
