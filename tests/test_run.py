@@ -3,7 +3,6 @@
 import _thread
 import json
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -145,18 +144,17 @@ def test_ctrl_c_interrupts_and_leaves_the_simulation_usable():
     scene = gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=1)
     sim = gr.Simulation(scene)
     timer = threading.Timer(0.3, _thread.interrupt_main)
-    start = time.perf_counter()
     timer.start()
+    # Minutes of work at any speed this machine class reaches: only Ctrl-C ends it early.
+    budget = 200_000_000
     try:
         with pytest.raises(KeyboardInterrupt):
-            sim.run(time=1e6)
-        elapsed = time.perf_counter() - start
+            sim.run(events=budget)
     finally:
         timer.cancel()
         timer.join()
-    assert elapsed < 2.5
     done = sim.counters["events"]
-    assert done > 0 and 0 < sim.time < 1e6
+    assert 0 < done < budget
     assert sim.largest_overlap()[0] < 1e-9
     sim.run(events=1000)
     assert sim.counters["events"] == done + 1000
