@@ -41,12 +41,7 @@ pub fn elastic_gas(n: usize, packing_fraction: f64, seed: u64) -> Result<Scene> 
         grain_wall: Material::smooth_elastic(),
         collapse: Collapse { contact_time: 0.0 },
         seed,
-        grains: Grains {
-            species: vec![0; n],
-            positions,
-            velocities,
-            angular_velocities: None,
-        },
+        grains: Grains::of_one_species(positions, velocities),
     };
     scene.validate()?;
     Ok(scene)
@@ -289,12 +284,7 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
         grain_wall: material,
         collapse: Collapse::default(),
         seed: p.seed,
-        grains: Grains {
-            species: vec![0; n],
-            positions,
-            velocities,
-            angular_velocities: None,
-        },
+        grains: Grains::of_one_species(positions, velocities),
     };
     scene.validate()?;
     Ok(scene)
@@ -342,12 +332,7 @@ impl Scene {
                 format!("one row per position ({n})"),
             ));
         }
-        self.grains = Grains {
-            species: vec![0; n],
-            positions,
-            velocities,
-            angular_velocities: None,
-        };
+        self.grains = Grains::of_one_species(positions, velocities);
         self.validate()?;
         Ok(self)
     }

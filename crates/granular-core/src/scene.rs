@@ -106,6 +106,16 @@ pub struct Grains {
 }
 
 impl Grains {
+    /// Grains all of species 0, without angular velocities.
+    pub fn of_one_species(positions: Vec<[f64; 3]>, velocities: Vec<[f64; 3]>) -> Grains {
+        Grains {
+            species: vec![0; positions.len()],
+            positions,
+            velocities,
+            angular_velocities: None,
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.positions.len()
     }
