@@ -2,20 +2,37 @@
 //! binary heap so that re-scheduling a grain is O(log N). Ties are broken by grain index,
 //! which keeps runs deterministic.
 
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    time: f64,
+    grain: u32,
+}
+
+impl Entry {
+    #[inline]
+    fn before(&self, other: &Entry) -> bool {
+        self.time < other.time || (self.time == other.time && self.grain < other.grain)
+    }
+}
+
+/// Times are kept inside the heap entries, so a sift compares neighbouring memory only.
 #[derive(Debug, Clone)]
 pub struct EventQueue {
-    heap: Vec<u32>,
+    heap: Vec<Entry>,
     slot: Vec<u32>,
-    time: Vec<f64>,
 }
 
 impl EventQueue {
     /// A queue of `n` grains, all scheduled at +∞.
     pub fn new(n: usize) -> EventQueue {
         EventQueue {
-            heap: (0..n as u32).collect(),
+            heap: (0..n as u32)
+                .map(|grain| Entry {
+                    time: f64::INFINITY,
+                    grain,
+                })
+                .collect(),
             slot: (0..n as u32).collect(),
-            time: vec![f64::INFINITY; n],
         }
     }
 
@@ -30,27 +47,19 @@ impl EventQueue {
     /// The grain with the earliest event, and its time.
     #[inline]
     pub fn peek(&self) -> Option<(usize, f64)> {
-        self.heap
-            .first()
-            .map(|&i| (i as usize, self.time[i as usize]))
+        self.heap.first().map(|e| (e.grain as usize, e.time))
     }
 
     pub fn time(&self, i: usize) -> f64 {
-        self.time[i]
-    }
-
-    #[inline]
-    fn earlier(&self, a: u32, b: u32) -> bool {
-        let (ta, tb) = (self.time[a as usize], self.time[b as usize]);
-        ta < tb || (ta == tb && a < b)
+        self.heap[self.slot[i] as usize].time
     }
 
     /// Re-schedules grain `i` at time `t`.
     #[inline]
     pub fn schedule(&mut self, i: usize, t: f64) {
-        let old = self.time[i];
-        self.time[i] = t;
         let k = self.slot[i] as usize;
+        let old = self.heap[k].time;
+        self.heap[k].time = t;
         if t < old {
             self.sift_up(k);
         } else {
@@ -60,8 +69,8 @@ impl EventQueue {
 
     /// Subtracts `shift` from every time. Rounding is monotone, so the heap order holds.
     pub fn shift_times(&mut self, shift: f64) {
-        for t in &mut self.time {
-            *t -= shift;
+        for e in &mut self.heap {
+            e.time -= shift;
         }
     }
 
@@ -70,15 +79,15 @@ impl EventQueue {
         while k > 0 {
             let parent = (k - 1) / 2;
             let p = self.heap[parent];
-            if !self.earlier(item, p) {
+            if !item.before(&p) {
                 break;
             }
             self.heap[k] = p;
-            self.slot[p as usize] = k as u32;
+            self.slot[p.grain as usize] = k as u32;
             k = parent;
         }
         self.heap[k] = item;
-        self.slot[item as usize] = k as u32;
+        self.slot[item.grain as usize] = k as u32;
     }
 
     fn sift_down(&mut self, mut k: usize) {
@@ -90,21 +99,21 @@ impl EventQueue {
                 break;
             }
             let right = left + 1;
-            let child = if right < n && self.earlier(self.heap[right], self.heap[left]) {
+            let child = if right < n && self.heap[right].before(&self.heap[left]) {
                 right
             } else {
                 left
             };
             let c = self.heap[child];
-            if !self.earlier(c, item) {
+            if !c.before(&item) {
                 break;
             }
             self.heap[k] = c;
-            self.slot[c as usize] = k as u32;
+            self.slot[c.grain as usize] = k as u32;
             k = child;
         }
         self.heap[k] = item;
-        self.slot[item as usize] = k as u32;
+        self.slot[item.grain as usize] = k as u32;
     }
 }
 

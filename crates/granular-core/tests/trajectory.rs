@@ -1,0 +1,59 @@
+//! Regression guard for optimisations: fixed scenes run a fixed number of events and the state
+//! they reach is fingerprinted bit for bit. An optimisation must leave these numbers alone; a
+//! change of the physics or of the event order must change them on purpose, with the reason
+//! in its commit. (The drive's sin and cos come from the platform's libm: the fingerprints hold for
+//! one platform and toolchain, as the determinism promise does.)
+
+use granular_core::presets::{elastic_gas, vibrated_layer, VibratedLayer};
+use granular_core::{Scene, Simulation};
+
+/// FNV-1a over the bits of every position, velocity and angular velocity, and the counters.
+fn fingerprint(scene: Scene, events: u64) -> u64 {
+    let mut sim = Simulation::new(scene).unwrap();
+    sim.advance(f64::INFINITY, events).unwrap();
+    let mut hash = 0xcbf2_9ce4_8422_2325u64;
+    let mut eat = |x: u64| {
+        for b in x.to_le_bytes() {
+            hash = (hash ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for i in 0..sim.n() {
+        for v in [sim.position(i), sim.velocity(i), sim.angular_velocity(i)] {
+            v.to_array().iter().for_each(|c| eat(c.to_bits()));
+        }
+    }
+    let c = sim.counters();
+    for x in [
+        c.events,
+        c.pair_collisions,
+        c.plate_collisions,
+        c.cell_crossings,
+        c.stale_events,
+    ] {
+        eat(x);
+    }
+    eat(sim.time().to_bits());
+    hash
+}
+
+#[test]
+fn elastic_gas_trajectory_is_unchanged() {
+    let hash = fingerprint(elastic_gas(2000, 0.3, 1).unwrap(), 300_000);
+    assert_eq!(hash, GAS, "got {hash:#x}");
+}
+
+#[test]
+fn vibrated_layer_trajectory_is_unchanged() {
+    let scene = vibrated_layer(&VibratedLayer {
+        lx: 30.0,
+        ly: 6.0,
+        depth: 4.0,
+        ..VibratedLayer::default()
+    })
+    .unwrap();
+    let hash = fingerprint(scene, 300_000);
+    assert_eq!(hash, LAYER, "got {hash:#x}");
+}
+
+const GAS: u64 = 0x365cc19300a90485;
+const LAYER: u64 = 0xa99c90aa1eece9ca;
