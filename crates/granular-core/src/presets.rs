@@ -56,7 +56,7 @@ pub fn random_packing(n: usize, packing_fraction: f64, seed: u64) -> Result<Scen
     let mut scene = elastic_gas(n, packing_fraction.min(0.5), seed)?;
     let side = (n as f64 * PI / 6.0 / packing_fraction).cbrt();
     scene.container.size = [side; 3];
-    let mut rng = Rng::new(seed ^ 0x5EED_0F_0ACC);
+    let mut rng = Rng::new(seed ^ 0x5EED_5EED_5EED);
     let mut positions: Vec<glam::DVec3> = (0..n)
         .map(|_| glam::DVec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * side)
         .collect();
