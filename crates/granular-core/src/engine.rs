@@ -674,6 +674,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
             let contact = sigma_i + g.flight[j].radius;
             let c = dr.length_squared() - contact * contact;
+            // dt ≥ c/(−2b): a pair that cannot beat the best event so far needs no square root.
+            if c > -2.0 * b * (best.time - now) * (1.0 + 1e-12) {
+                return;
+            }
             let dt = if c <= 0.0 {
                 0.0
             } else {
