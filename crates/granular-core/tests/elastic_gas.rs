@@ -2,10 +2,13 @@
 //!
 //! In equilibrium, positions and velocities are uncorrelated, so the collision frequency per
 //! grain is exactly ω = 4 n σ² g(σ) √(πT/m) and the pressure exactly P/(nT) = 1 + 4φ g(σ)
-//! (Enskog's expressions with the true contact value g(σ)). The Carnahan–Starling contact
-//! value g(σ) = (1 − φ/2)/(1 − φ)³ is within 0.3% of the true one up to φ = 0.3 (its
-//! compressibility factor is within ~0.1% of simulations there), so the tolerance below is
-//! 3 standard errors of the run plus that model error.
+//! (Enskog's expressions with the true contact value g(σ)). For g(σ) we take the equation of
+//! state of Kolafa, Labík and Malijevský (2004), fitted to the most precise simulations and
+//! good to about 1e-4 in the fluid; Carnahan–Starling's is checked too, with its own known
+//! error at that φ (it lies 0.26% low at φ = 0.3). Each run is N = 4000 grains, 20 collisions
+//! per grain of equilibration, then 12 blocks of 40 collisions per grain (about 10⁶
+//! collisions): the tolerance is 3 standard errors over blocks plus the equation of state's
+//! error.
 
 use granular_core::{presets, Simulation};
 use std::f64::consts::PI;
@@ -61,33 +64,59 @@ impl Measured {
     }
 }
 
-fn carnahan_starling_contact(phi: f64) -> f64 {
-    (1.0 - 0.5 * phi) / (1.0 - phi).powi(3)
+/// Compressibility factor of Carnahan and Starling.
+fn carnahan_starling(phi: f64) -> f64 {
+    (1.0 + phi + phi * phi - phi.powi(3)) / (1.0 - phi).powi(3)
+}
+
+/// Compressibility factor of Kolafa, Labík and Malijevský.
+fn kolafa_labik_malijevsky(phi: f64) -> f64 {
+    (1.0 + phi + phi * phi - 2.0 / 3.0 * phi.powi(3) * (1.0 + phi)) / (1.0 - phi).powi(3)
 }
 
 fn check_against_theory(phi: f64) {
     let n = 4000;
-    let g = carnahan_starling_contact(phi);
     let density = 6.0 * phi / PI;
-    let rate = 4.0 * density * g * PI.sqrt();
-    // 12 blocks of about 40 collisions per grain each, after 20 per grain of equilibration.
+    // Enskog's collision rate for a compressibility factor z: g(σ) = (z − 1)/(4φ).
+    let enskog_rate = |z: f64| 4.0 * density * (z - 1.0) / (4.0 * phi) * PI.sqrt();
+    let (z_klm, z_cs) = (kolafa_labik_malijevsky(phi), carnahan_starling(phi));
+    let rate = enskog_rate(z_klm);
     let m = measure(n, phi, 7, 20.0 / rate, 40.0 / rate, 12);
-    let z = 1.0 + 4.0 * phi * g;
-    let model = 0.003;
-    let rate_dev = (m.rate.0 - rate) / rate;
-    let z_dev = (m.pressure.0 - z) / z;
+    let eos_error = 1e-4;
+    let (rate_dev, z_dev) = ((m.rate.0 - rate) / rate, (m.pressure.0 - z_klm) / z_klm);
+    let rate_cs = enskog_rate(z_cs);
+    // Carnahan–Starling's own error, on Z and on the contact value g(σ) ∝ Z − 1.
+    let cs_error = (z_klm - z_cs).abs() / z_cs + eos_error;
+    let cs_contact_error = (z_klm - z_cs).abs() / (z_cs - 1.0) + eos_error;
     println!(
-        "phi {phi}: rate {:.4} ± {:.4} (Enskog–CS {rate:.4}, {rate_dev:+.2e}), Z {:.4} ± {:.4} (CS {z:.4}, {z_dev:+.2e}), {:.0} collisions per grain",
-        m.rate.0, m.rate.1, m.pressure.0, m.pressure.1, m.collisions_per_grain
+        "phi {phi}: rate {:.4} ± {:.4} (Enskog–KLM {rate:.4}: {rate_dev:+.2e}; Enskog–CS {rate_cs:.4}: {:+.2e}), \
+         Z {:.4} ± {:.4} (KLM {z_klm:.4}: {z_dev:+.2e}; CS {z_cs:.4}: {:+.2e}), {:.0} collisions per grain",
+        m.rate.0,
+        m.rate.1,
+        (m.rate.0 - rate_cs) / rate_cs,
+        m.pressure.0,
+        m.pressure.1,
+        (m.pressure.0 - z_cs) / z_cs,
+        m.collisions_per_grain
     );
     assert!(m.collisions_per_grain > 100.0);
     assert!(
-        rate_dev.abs() < 3.0 * m.rate.1 / rate + model,
+        rate_dev.abs() < 3.0 * m.rate.1 / rate + eos_error,
         "collision rate off: {rate_dev:+.3e}"
     );
     assert!(
-        z_dev.abs() < 3.0 * m.pressure.1 / z + model,
+        z_dev.abs() < 3.0 * m.pressure.1 / z_klm + eos_error,
         "pressure off: {z_dev:+.3e}"
+    );
+    let rate_dev_cs = (m.rate.0 - rate_cs) / rate_cs;
+    assert!(
+        rate_dev_cs.abs() < 3.0 * m.rate.1 / rate_cs + cs_contact_error,
+        "against CS: {rate_dev_cs:+.3e}"
+    );
+    let z_dev_cs = (m.pressure.0 - z_cs) / z_cs;
+    assert!(
+        z_dev_cs.abs() < 3.0 * m.pressure.1 / z_cs + cs_error,
+        "against CS: {z_dev_cs:+.3e}"
     );
 }
 
