@@ -86,7 +86,23 @@ impl Grid {
                 Axis::new(bottom, top, cell_min, false)
             }
         };
-        let axes = [horizontal(0, c.x), horizontal(1, c.y), z];
+        let mut axes = [horizontal(0, c.x), horizontal(1, c.y), z];
+        // A dilute scene in a huge box needs no more cells than a few per grain: wider cells
+        // stay correct, only slower.
+        let limit = (16 * scene.n()).max(1 << 16) as f64;
+        let mut widen = 1.0;
+        while axes.iter().map(|a| a.count as f64).product::<f64>() > limit {
+            widen *= 1.25;
+            for a in 0..3 {
+                let axis = axes[a];
+                axes[a] = Axis::new(
+                    axis.origin,
+                    axis.origin + axis.length,
+                    cell_min * widen,
+                    axis.periodic,
+                );
+            }
+        }
         let cells = axes.iter().map(|a| a.count).product();
         Grid {
             axes,

@@ -11,8 +11,12 @@ use crate::scene::{Collapse, Container, Grains, Scene, Side, Species, Vertical};
 /// Elastic smooth hard spheres in a periodic cube, no gravity, at temperature T = 1
 /// (m⟨v_x²⟩ = 1), zero total momentum, starting from a face-centred cubic lattice.
 pub fn elastic_gas(n: usize, packing_fraction: f64, seed: u64) -> Result<Scene> {
-    if n < 2 {
-        return Err(Error::invalid("n", n, "at least 2 grains"));
+    if !(2..=crate::scene::MAX_GRAINS).contains(&n) {
+        return Err(Error::invalid(
+            "n",
+            n,
+            format!("between 2 and {} grains", crate::scene::MAX_GRAINS),
+        ));
     }
     check_range("packing_fraction", packing_fraction, 1e-9, 0.74)?;
     if packing_fraction == 0.0 {
@@ -245,7 +249,18 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
     check_range("restitution", p.restitution, 0.0, 1.0)?;
     check_range("friction", p.friction, 0.0, 1e3)?;
     check_range("beta0", p.beta0, -1.0, 1.0)?;
-    let n = (p.depth * p.lx * p.ly).round() as usize;
+    let grains = (p.depth * p.lx * p.ly).round();
+    if grains > crate::scene::MAX_GRAINS as f64 {
+        return Err(Error::invalid(
+            "depth",
+            p.depth,
+            format!(
+                "lx·ly·depth = {grains:.3e} grains, more than {}",
+                crate::scene::MAX_GRAINS
+            ),
+        ));
+    }
+    let n = grains as usize;
     if n == 0 {
         return Err(Error::invalid(
             "depth",

@@ -95,6 +95,9 @@ impl Default for Collapse {
 /// unit time.
 pub const DEFAULT_CONTACT_TIME: f64 = 1e-5;
 
+/// Most grains a scene may hold.
+pub const MAX_GRAINS: usize = 100_000_000;
+
 /// The grains: species index, position, velocity and (for rough scenes) angular velocity.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Grains {
@@ -294,11 +297,11 @@ impl Scene {
         if n == 0 {
             return Err(Error::invalid("positions", "0 rows", "at least one grain"));
         }
-        if n >= u32::MAX as usize {
+        if n > MAX_GRAINS {
             return Err(Error::invalid(
                 "positions",
                 format!("{n} rows"),
-                "fewer than 2³² − 1 grains",
+                format!("at most {MAX_GRAINS} grains (about 200 bytes each)"),
             ));
         }
         if g.species.len() != n || g.velocities.len() != n {

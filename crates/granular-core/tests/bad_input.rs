@@ -191,3 +191,18 @@ fn advancing_to_a_time_in_the_past_changes_nothing() {
     sim.advance(1.0, u64::MAX).unwrap();
     assert_eq!((sim.time(), sim.counters()), (time, counters));
 }
+
+#[test]
+fn regression_a_huge_dilute_box_builds_few_cells_instead_of_exhausting_memory() {
+    let scene = elastic_gas(10, 1e-9, 1).unwrap();
+    assert!(scene.container.size[0] > 100.0);
+    let mut sim = Simulation::new(scene).unwrap();
+    sim.advance(1.0, u64::MAX).unwrap();
+    assert_eq!(sim.largest_overlap().0, 0.0);
+}
+
+#[test]
+fn more_grains_than_a_scene_may_hold_are_refused_by_name() {
+    assert_names(elastic_gas(200_000_000, 0.3, 1), "n", "200000000");
+    assert_names(layer_with(|p| p.depth = 1e7), "depth", "10000000");
+}
