@@ -660,7 +660,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
-        let sigma_i = r;
         sim.grid.for_each_neighbour(cell, |j, shift| {
             if j == i {
                 return;
@@ -672,7 +671,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             if b >= 0.0 {
                 return;
             }
-            let contact = sigma_i + g.flight[j].radius;
+            let contact = r + g.flight[j].radius;
             let c = dr.length_squared() - contact * contact;
             // dt ≥ c/(−2b): a pair that cannot beat the best event so far needs no square root.
             if c > -2.0 * b * (best.time - now) * (1.0 + 1e-12) {
@@ -704,9 +703,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         // only within the window before the best event so far.
         if let Some(drive) = sim.drive {
             if sim.grid.axes[2].lower(k[2]) - r <= drive.max_height() {
-                let limit = best.time.min(now + 1e300);
                 if let Some(t) =
-                    drive.first_contact(sim.gravity, now, p.z - r, v.z, sim.rest_speed, limit)
+                    drive.first_contact(sim.gravity, now, p.z - r, v.z, sim.rest_speed, best.time)
                 {
                     if t < best.time {
                         best = Event {
