@@ -210,7 +210,7 @@ def test_simulation_repr_and_scene(gas_scene):
         gr.Simulation("scene")
 
 
-def test_pair_virial_gives_the_carnahan_starling_pressure():
+def test_pair_virial_gives_the_equilibrium_pressure():
     scene = gr.Scene.elastic_gas(n=500, packing_fraction=0.3, seed=5)
     sim = gr.Simulation(scene)
     assert sim.pair_virial == 0.0
@@ -220,8 +220,11 @@ def test_pair_virial_gives_the_carnahan_starling_pressure():
     sim.run(time=30.0)
     volume = float(np.prod(scene.box_size))
     density = scene.n / volume
-    temperature = 2.0 * sim.kinetic_energy()[0] / (3.0 * scene.n)
+    # zero total momentum: 3(n − 1)/2 T is the kinetic energy
+    temperature = 2.0 * sim.kinetic_energy()[0] / (3.0 * (scene.n - 1))
     pressure = density * temperature + (sim.pair_virial - start_virial) / (3.0 * volume * (sim.time - start_time))
     phi = 0.3
-    carnahan_starling = (1 + phi + phi**2 - phi**3) / (1 - phi) ** 3
-    assert pressure / (density * temperature) == pytest.approx(carnahan_starling, rel=0.05)
+    # Kolafa–Labík–Malijevský, good to 1e-4 here (Carnahan–Starling lies 0.26% below it).
+    reference = (1 + phi + phi**2 - 2 / 3 * phi**3 * (1 + phi)) / (1 - phi) ** 3
+    # about 7.5e4 collisions; over seeds 5–10, Z scatters by 0.2%: 0.8% is 3.5 standard deviations
+    assert pressure / (density * temperature) == pytest.approx(reference, rel=0.008)
