@@ -81,7 +81,9 @@ impl Grid {
         let z = match c.z {
             Vertical::Periodic => Axis::new(0.0, c.size[2], cell_min, true),
             Vertical::Plate { lid } => {
-                let bottom = -scene.drive.map_or(0.0, |d| d.max_height());
+                let reach = scene.highest_plate_reach();
+                let bottom = -reach;
+                let lid = lid.map(|l| if c.lid_shakes { l + reach } else { l });
                 let top = lid.unwrap_or(c.size[2]).max(bottom + cell_min);
                 Axis::new(bottom, top, cell_min, false)
             }
@@ -138,15 +140,7 @@ impl Grid {
 
     /// Puts every grain in the cell of its position.
     pub fn fill(&mut self, positions: &[DVec3]) {
-        let n = positions.len();
-        self.head.fill(NONE);
-        self.next = vec![NONE; n];
-        self.prev = vec![NONE; n];
-        self.cell_of = vec![NONE; n];
-        for (i, p) in positions.iter().enumerate() {
-            let c = self.locate(*p);
-            self.insert(i as u32, c);
-        }
+        self.fill_members(positions, |_| true);
     }
 
     pub fn cell_of(&self, i: usize) -> u32 {
@@ -226,6 +220,75 @@ impl Grid {
                         j = self.next[j as usize];
                     }
                 }
+            }
+        }
+    }
+}
+
+impl Grid {
+    /// Calls `f(j, shift)` for every grain j in the cells that meet the box [lo, hi] (bounds
+    /// may be infinite along bounded axes); `shift` is the periodic image offset to add to j's
+    /// position. A periodic range longer than the period visits more than one image of a cell.
+    pub fn for_each_in_region(&self, lo: [f64; 3], hi: [f64; 3], mut f: impl FnMut(usize, DVec3)) {
+        let mut first = [0i64; 3];
+        let mut last = [0i64; 3];
+        for a in 0..3 {
+            let axis = &self.axes[a];
+            if axis.periodic {
+                first[a] = ((lo[a] - axis.origin) / axis.width).floor() as i64;
+                last[a] = ((hi[a] - axis.origin) / axis.width).floor() as i64;
+            } else {
+                first[a] = axis.index(lo[a]) as i64;
+                last[a] = axis.index(hi[a]) as i64;
+            }
+        }
+        let wrap = |a: usize, m: i64| -> (usize, f64) {
+            let axis = &self.axes[a];
+            if axis.periodic {
+                let count = axis.count as i64;
+                let images = m.div_euclid(count);
+                (m.rem_euclid(count) as usize, images as f64 * axis.length)
+            } else {
+                (m as usize, 0.0)
+            }
+        };
+        for mz in first[2]..=last[2] {
+            let (kz, sz) = wrap(2, mz);
+            for my in first[1]..=last[1] {
+                let (ky, sy) = wrap(1, my);
+                for mx in first[0]..=last[0] {
+                    let (kx, sx) = wrap(0, mx);
+                    let c = self.cell_at([kx, ky, kz]);
+                    let s = DVec3::new(sx, sy, sz);
+                    let mut j = self.head[c as usize];
+                    while j != NONE {
+                        f(j as usize, s);
+                        j = self.next[j as usize];
+                    }
+                }
+            }
+        }
+    }
+
+    /// The box of cell `cell` (infinite at the ends of bounded axes).
+    pub fn bounds(&self, cell: u32) -> ([f64; 3], [f64; 3]) {
+        let k = self.coords(cell);
+        let lo = [0, 1, 2].map(|a| self.axes[a].lower(k[a]));
+        let hi = [0, 1, 2].map(|a| self.axes[a].upper(k[a]));
+        (lo, hi)
+    }
+
+    /// Puts only the grains for which `member` holds in their cells.
+    pub fn fill_members(&mut self, positions: &[DVec3], member: impl Fn(usize) -> bool) {
+        let n = positions.len();
+        self.head.fill(NONE);
+        self.next = vec![NONE; n];
+        self.prev = vec![NONE; n];
+        self.cell_of = vec![NONE; n];
+        for (i, p) in positions.iter().enumerate() {
+            if member(i) {
+                let c = self.locate(*p);
+                self.insert(i as u32, c);
             }
         }
     }

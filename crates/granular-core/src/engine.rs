@@ -12,12 +12,15 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use std::f64::consts::TAU;
+
 use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
-use crate::plate::{contact_tolerance, Drive};
+use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::queue::EventQueue;
-use crate::scene::{Scene, Side, Vertical};
+use crate::rng::Rng;
+use crate::scene::{Change, Scene, Setting, Side, Vertical};
 
 /// Local time after which every stored time is shifted back, by whole drive periods, so that
 /// time keeps its precision over arbitrarily long runs.
@@ -38,6 +41,8 @@ pub enum Kind {
         axis: u8,
         upper: bool,
     },
+    /// The wall of a cylindrical container.
+    Cylinder,
     /// Leaving the current cell along `axis`, upwards or downwards.
     Cross {
         axis: u8,
@@ -72,6 +77,10 @@ pub struct Counters {
     pub protected_collisions: u64,
     /// Plate contacts that ended with the resting-contact lift.
     pub resting_lifts: u64,
+    /// Kick times of white-noise heating (each kicks `heating.pairs` pairs).
+    pub kicks: u64,
+    /// Schedule entries applied.
+    pub schedule_changes: u64,
 }
 
 /// Error figures of the run, gathered as it goes (DESIGN.md §7).
@@ -81,6 +90,9 @@ pub struct Diagnostics {
     pub largest_pair_overlap: f64,
     /// Largest depth of a grain below the plate, side wall or lid at contact, in σ.
     pub largest_wall_overlap: f64,
+    /// Largest jump of the plate's position at a scheduled change, in σ (0 when every change
+    /// found an instant of equal position).
+    pub largest_plate_jump: f64,
 }
 
 /// Why `advance` returned.
@@ -114,8 +126,82 @@ pub struct Grains {
     /// Time of the grain's previous collision, for collapse protection.
     pub last_collision: Vec<f64>,
     pub species: Vec<u32>,
+    /// Which neighbour grid (size class) the grain lives in.
+    pub level: Vec<u8>,
     pub inv_mass: Vec<f64>,
     pub inv_inertia: Vec<f64>,
+}
+
+/// Neighbour grids by size class: grains of very different sizes live in grids of their own
+/// cell size, so a few large grains do not force large cells on many small ones. A grain
+/// searches its own grid's 27 cells and, in every other grid, the cells within its radius
+/// plus that grid's largest radius of its own cell.
+#[derive(Debug, Clone)]
+struct Levels {
+    grids: Vec<Grid>,
+    /// Largest radius in each grid.
+    radius: Vec<f64>,
+}
+
+impl Levels {
+    /// Size classes: sorted diameters, a new class whenever a diameter exceeds twice the
+    /// smallest of the current class.
+    fn new(scene: &Scene, positions: &[DVec3]) -> (Levels, Vec<u8>) {
+        let mut order: Vec<usize> = (0..scene.species.len()).collect();
+        order.sort_by(|&a, &b| {
+            scene.species[a]
+                .diameter
+                .total_cmp(&scene.species[b].diameter)
+        });
+        let mut class_of_species = vec![0u8; scene.species.len()];
+        let mut largest: Vec<f64> = Vec::new();
+        let mut smallest = f64::INFINITY;
+        for &k in &order {
+            let d = scene.species[k].diameter;
+            if largest.is_empty() || d > 2.0 * smallest {
+                largest.push(d);
+                smallest = d;
+            } else {
+                *largest.last_mut().expect("a class exists") = d;
+            }
+            class_of_species[k] = (largest.len() - 1) as u8;
+        }
+        let level: Vec<u8> = scene
+            .grains
+            .species
+            .iter()
+            .map(|&s| class_of_species[s as usize])
+            .collect();
+        let grids = if largest.len() == 1 {
+            let mut grid = Grid::new(scene, largest[0]);
+            grid.fill(positions);
+            vec![grid]
+        } else {
+            largest
+                .iter()
+                .enumerate()
+                .map(|(l, &d)| {
+                    let mut grid = Grid::new(scene, d);
+                    grid.fill_members(positions, |i| level[i] as usize == l);
+                    grid
+                })
+                .collect()
+        };
+        let radius = largest.iter().map(|d| 0.5 * d).collect();
+        (Levels { grids, radius }, level)
+    }
+}
+
+/// White-noise heating, as the engine runs it.
+#[derive(Debug, Clone, Copy)]
+struct Kicks {
+    /// Time between kick times (all grains together), δt.
+    interval: f64,
+    pairs: u32,
+    /// Standard deviation of a kick per component, √(F δ̄t).
+    spread: f64,
+    /// Local time of the next kick.
+    next: f64,
 }
 
 /// A running simulation: the scene it started from and everything that has evolved since.
@@ -125,25 +211,40 @@ pub struct Simulation {
     grains: Grains,
     events: Vec<Event>,
     queue: EventQueue,
-    grid: Grid,
+    levels: Levels,
     /// Current time, counted from `epoch`.
     now: f64,
     /// Absolute time of the local origin (whole drive periods).
     epoch: f64,
+    /// Drive cycles before the local origin.
+    epoch_cycles: f64,
     counters: Counters,
     diagnostics: Diagnostics,
     /// Σ (r_i − r_j)·J_i over every pair collision: the collisional part of the pressure.
     pair_virial: f64,
-    // Fixed for the run, unpacked from the scene:
+    rng: Rng,
+    kicks: Option<Kicks>,
+    /// The next schedule entry to apply, and the local time it applies at.
+    next_change: usize,
+    change_time: f64,
+    // Unpacked from the scene (the plate and the materials may change on the schedule):
     gravity: f64,
-    drive: Option<Drive>,
+    plate: Option<PlateMotion>,
     lid: Option<f64>,
+    lid_shakes: bool,
     walls: [bool; 2],
+    walls_shake: bool,
+    /// Axis (x, y) and radius of a cylindrical container.
+    cylinder: Option<(f64, f64, f64)>,
     size: DVec3,
     periodic: [bool; 3],
-    grain_grain: Material,
-    grain_wall: Material,
+    species_count: usize,
+    /// Grain–grain materials by species pair (row-major), grain–wall by species.
+    materials: Vec<Material>,
+    wall_materials: Vec<Material>,
     contact_time: f64,
+    tc_model: bool,
+    resting_lift: bool,
     rest_speed: f64,
     rough: bool,
 }
@@ -176,6 +277,7 @@ impl Simulation {
             },
             counter: vec![0; n],
             last_collision: vec![f64::NEG_INFINITY; n],
+            level: Vec::new(),
             inv_mass: (0..n).map(|i| 1.0 / sp(i).mass).collect(),
             inv_inertia: (0..n)
                 .map(|i| {
@@ -189,49 +291,164 @@ impl Simulation {
                 .collect(),
             species,
         };
-        let mut grid = Grid::new(&scene, scene.max_diameter());
         let positions: Vec<DVec3> = grains.flight.iter().map(|f| f.position).collect();
-        grid.fill(&positions);
+        let (levels, level) = Levels::new(&scene, &positions);
+        let mut grains = grains;
+        grains.level = level;
         let c = scene.container;
         let (drive, lid) = match c.z {
             Vertical::Plate { lid } => (scene.drive, lid),
             Vertical::Periodic => (None, None),
         };
-        let contact_time = scene.collapse.contact_time;
-        // A grain resting on the plate leaves it at this speed, so its next contact comes no
-        // sooner than t_c even when the plate accelerates upwards at its fastest.
-        let rest_speed = drive.map_or(0.0, |d| {
-            0.5 * (scene.gravity + d.acceleration_bound()) * contact_time
+        let species_count = scene.species.len();
+        let materials = (0..species_count * species_count)
+            .map(|k| scene.material((k / species_count) as u32, (k % species_count) as u32))
+            .collect();
+        let wall_materials = (0..species_count)
+            .map(|k| scene.wall_material(k as u32))
+            .collect();
+        let kicks = scene.heating.map(|h| {
+            let mean_interval = h
+                .kick_interval
+                .unwrap_or_else(|| default_kick_interval(&scene));
+            Kicks {
+                interval: mean_interval * 2.0 * h.pairs as f64 / n as f64,
+                pairs: h.pairs,
+                spread: (h.strength * mean_interval).sqrt(),
+                next: mean_interval * 2.0 * h.pairs as f64 / n as f64,
+            }
         });
         let mut sim = Simulation {
             grains,
             events: vec![NO_EVENT; n],
             queue: EventQueue::new(n),
-            grid,
+            levels,
             now: 0.0,
             epoch: 0.0,
+            epoch_cycles: 0.0,
             counters: Counters::default(),
             diagnostics: Diagnostics::default(),
             pair_virial: 0.0,
+            rng: Rng::new(scene.seed ^ 0x6b69_636b_7365_6564),
+            kicks,
+            next_change: 0,
+            change_time: f64::INFINITY,
             gravity: scene.gravity,
-            drive,
+            plate: drive.map(|d| d.motion()),
             lid,
+            lid_shakes: c.lid_shakes,
             walls: [c.x == Side::Walls, c.y == Side::Walls],
+            walls_shake: c.walls_shake,
+            cylinder: c
+                .is_cylinder()
+                .then(|| (0.5 * c.size[0], 0.5 * c.size[1], 0.5 * c.size[0])),
             size: DVec3::from_array(c.size),
             periodic: [
                 c.x == Side::Periodic,
                 c.y == Side::Periodic,
                 c.z == Vertical::Periodic,
             ],
-            grain_grain: scene.grain_grain,
-            grain_wall: scene.grain_wall,
-            contact_time,
-            rest_speed,
+            species_count,
+            materials,
+            wall_materials,
+            contact_time: scene.collapse.contact_time,
+            tc_model: scene.collapse.tc_model,
+            resting_lift: scene.collapse.resting_lift,
+            rest_speed: 0.0,
             rough,
             scene,
         };
+        sim.update_rest_speed();
+        sim.plan_next_change();
         sim.dispatch(|s| s.predict_all());
         Ok(sim)
+    }
+
+    /// A grain resting on the plate leaves it at this speed, so its next contact comes no
+    /// sooner than t_c even when the plate accelerates upwards at its fastest.
+    fn update_rest_speed(&mut self) {
+        self.rest_speed = match self.plate {
+            Some(m) if self.resting_lift => {
+                0.5 * (self.gravity + m.drive.acceleration_bound()) * self.contact_time
+            }
+            _ => 0.0,
+        };
+    }
+
+    /// Local time of the next schedule entry: the requested cycle and phase, moved on for a
+    /// change of the plate's motion to the first instant at which the position is continuous.
+    fn plan_next_change(&mut self) {
+        let (Some(change), Some(motion)) = (self.scene.schedule.get(self.next_change), self.plate)
+        else {
+            self.change_time = f64::INFINITY;
+            return;
+        };
+        let target = change.cycle as f64 + change.phase - self.epoch_cycles;
+        let requested = ((target * TAU - motion.main_phase) / motion.drive.omega()).max(self.now);
+        self.change_time = match self.changed_drive(change) {
+            Some(drive) => {
+                let (t, jump) = continuous_instant(&motion, drive, requested);
+                self.diagnostics.largest_plate_jump = self.diagnostics.largest_plate_jump.max(jump);
+                t
+            }
+            None => requested,
+        };
+    }
+
+    /// The drive after a change, or None if the change leaves the drive alone.
+    fn changed_drive(&self, change: &Change) -> Option<Drive> {
+        let mut d = self.plate?.drive;
+        match change.set {
+            Setting::Gamma(gamma) => d = d.with_gamma(gamma, self.gravity),
+            Setting::Frequency(f) => d.frequency = f,
+            Setting::SubharmonicAmplitude(a2) => d.subharmonic_amplitude = a2,
+            Setting::PhaseShift(phi) => d.phase_shift = phi,
+            Setting::Modulation(m) => d.modulation = (m.depth > 0.0).then_some(m),
+            _ => return None,
+        }
+        Some(d)
+    }
+
+    /// Local time of the next kick or schedule change (+∞ if none).
+    #[inline]
+    fn next_global_time(&self) -> f64 {
+        let kick = self.kicks.map_or(f64::INFINITY, |k| k.next);
+        kick.min(self.change_time)
+    }
+
+    fn changed_drive_kind(&self, change: &Change) -> bool {
+        matches!(
+            change.set,
+            Setting::Gamma(_)
+                | Setting::Frequency(_)
+                | Setting::SubharmonicAmplitude(_)
+                | Setting::PhaseShift(_)
+                | Setting::Modulation(_)
+        )
+    }
+
+    fn apply_change(&mut self, change: Change) {
+        if let Some(drive) = self.changed_drive(&change) {
+            let motion = self.plate.expect("a drive change needs a plate");
+            self.plate = Some(motion.with_drive(self.now, drive));
+            self.scene.drive = Some(drive);
+            self.update_rest_speed();
+        }
+        let edit = |m: &mut Material| match change.set {
+            Setting::Friction(mu) => m.friction = mu,
+            Setting::Restitution(e) => m.restitution = e,
+            _ => {}
+        };
+        match change.set {
+            Setting::Friction(_) | Setting::Restitution(_) => {
+                self.materials.iter_mut().for_each(edit);
+                self.wall_materials.iter_mut().for_each(edit);
+            }
+            Setting::GrainGrain(m) => self.materials.fill(m),
+            Setting::GrainWall(m) => self.wall_materials.fill(m),
+            _ => {}
+        }
+        self.counters.schedule_changes += 1;
     }
 
     /// Runs the hot loop monomorphised for this scene.
@@ -271,15 +488,17 @@ impl Simulation {
     /// Absolute time at which `cycles` more drive cycles will have elapsed.
     pub fn time_after_cycles(&self, cycles: f64) -> Result<f64> {
         crate::error::check_non_negative("cycles", cycles)?;
-        let drive = self.drive.ok_or_else(|| {
+        let motion = self.plate.ok_or_else(|| {
             Error::invalid("cycles", cycles, "needs a driven plate; give time= instead")
         })?;
-        Ok(self.time() + cycles * drive.period())
+        Ok(self.time() + cycles * motion.drive.period())
     }
 
-    /// Drive cycles elapsed (None without a plate).
+    /// Drive cycles elapsed (None without a plate); they follow the frequency through
+    /// scheduled changes.
     pub fn cycles(&self) -> Option<f64> {
-        self.drive.map(|d| self.time() * d.frequency)
+        self.plate
+            .map(|m| self.epoch_cycles + m.angle(self.now) / TAU)
     }
 
     pub fn counters(&self) -> Counters {
@@ -300,19 +519,30 @@ impl Simulation {
         self.pair_virial
     }
 
+    /// The drive now (it may have changed on the schedule).
     pub fn drive(&self) -> Option<Drive> {
-        self.drive
+        self.plate.map(|m| m.drive)
     }
 
     /// Plate height and velocity now (0, 0 without a plate).
     pub fn plate(&self) -> (f64, f64) {
-        self.drive
-            .map_or((0.0, 0.0), |d| (d.height(self.now), d.velocity(self.now)))
+        self.plate
+            .map_or((0.0, 0.0), |m| (m.height(self.now), m.velocity(self.now)))
     }
 
     /// Drive phase in [0, 1) now (0 without a plate).
     pub fn phase(&self) -> f64 {
-        self.drive.map_or(0.0, |d| d.phase(self.now))
+        self.plate.map_or(0.0, |m| m.phase(self.now))
+    }
+
+    /// Grain–grain material of species a with b, as it stands now.
+    pub fn material(&self, a: u32, b: u32) -> Material {
+        self.materials[a as usize * self.species_count + b as usize]
+    }
+
+    /// Grain–wall material of species a, as it stands now.
+    pub fn wall_material(&self, a: u32) -> Material {
+        self.wall_materials[a as usize]
     }
 
     /// Position of grain i now, wrapped into the box along periodic axes.
@@ -401,8 +631,9 @@ impl Simulation {
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
-    /// Replaces the grain–grain and grain–wall materials mid-run (the seed removes friction at
-    /// t = 0 of a measurement). Predictions do not depend on materials, so nothing is redone.
+    /// Replaces every grain–grain and grain–wall material mid-run (species overrides included;
+    /// the seed removes friction at t = 0 of a measurement). Predictions do not depend on
+    /// materials, so nothing is redone.
     pub fn set_materials(&mut self, grain_grain: Material, grain_wall: Material) -> Result<()> {
         grain_grain.validate("grain_grain")?;
         grain_wall.validate("grain_wall")?;
@@ -414,10 +645,12 @@ impl Simulation {
                 "a scene built smooth carries no angular velocities; build it rough to add friction later",
             ));
         }
-        self.grain_grain = grain_grain;
-        self.grain_wall = grain_wall;
+        self.materials.fill(grain_grain);
+        self.wall_materials.fill(grain_wall);
         self.scene.grain_grain = grain_grain;
         self.scene.grain_wall = grain_wall;
+        self.scene.pair_materials.clear();
+        self.scene.wall_materials.clear();
         Ok(())
     }
 }
@@ -470,6 +703,22 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             let Some((i, t)) = self.sim.queue.peek() else {
                 unreachable!("a validated scene has grains, and each keeps one queue entry");
             };
+            let global = self.sim.next_global_time();
+            if global <= t && global <= until_local {
+                if done >= max_events {
+                    return Ok(Progress::EventBudgetUsed);
+                }
+                if global > REORIGIN_AFTER {
+                    let shift = self.reorigin(global);
+                    until_local -= shift;
+                    continue;
+                }
+                done += 1;
+                self.sim.now = global;
+                self.sim.counters.events += 1;
+                self.global_event();
+                continue;
+            }
             if t > until_local || t == f64::INFINITY {
                 // The clock only moves forward: an `until` in the past does nothing.
                 if until_local.is_finite() && until_local > self.sim.now {
@@ -517,7 +766,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 }
                 Kind::Cross { axis, upper } => self.cross(i, axis as usize, upper),
                 Kind::Plate => self.hit_plate(i),
+                Kind::Lid if self.sim.lid_shakes => self.hit_shaking_lid(i),
                 Kind::Lid => self.hit_flat_wall(i, 2, true),
+                Kind::Cylinder => self.hit_cylinder(i),
                 Kind::Wall { axis, upper } => self.hit_flat_wall(i, axis as usize, upper),
                 Kind::Nothing => {
                     unreachable!("only events at +∞ are empty, and those end the loop")
@@ -526,11 +777,70 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
     }
 
+    /// Kick or schedule change, whichever is due now.
+    fn global_event(&mut self) {
+        let now = self.sim.now;
+        if self.sim.change_time == now {
+            let change = self.sim.scene.schedule[self.sim.next_change];
+            self.sim.apply_change(change);
+            self.sim.next_change += 1;
+            self.sim.plan_next_change();
+            if self.sim.changed_drive_kind(&change) {
+                // Every plate contact, and every window bounded by one, is predicted again.
+                self.predict_all();
+            }
+        } else {
+            self.kick();
+        }
+    }
+
+    /// White-noise heating: random pairs get opposite kicks, momentum conserved.
+    fn kick(&mut self) {
+        let kicks = self.sim.kicks.expect("kick events need heating");
+        let n = self.sim.n();
+        let mut kicked = Vec::with_capacity(2 * kicks.pairs as usize);
+        for _ in 0..kicks.pairs {
+            let rng = &mut self.sim.rng;
+            let i = (rng.uniform() * n as f64) as usize % n;
+            let j = (i + 1 + (rng.uniform() * (n - 1) as f64) as usize % (n - 1)) % n;
+            let xi = DVec3::new(rng.normal(), rng.normal(), rng.normal()) * kicks.spread;
+            self.advance_grain(i);
+            self.advance_grain(j);
+            let g = &mut self.sim.grains;
+            // Impulse ±ξ√(mᵢmⱼ): for equal masses the seed's opposite kicks of equal speed.
+            let impulse = xi / (g.inv_mass[i] * g.inv_mass[j]).sqrt();
+            g.flight[i].velocity += impulse * g.inv_mass[i];
+            g.flight[j].velocity -= impulse * g.inv_mass[j];
+            for k in [i, j] {
+                g.counter[k] = g.counter[k].wrapping_add(1);
+            }
+            kicked.push(i);
+            kicked.push(j);
+        }
+        for k in kicked {
+            self.predict(k);
+        }
+        let sim = &mut *self.sim;
+        sim.counters.kicks += 1;
+        if let Some(k) = sim.kicks.as_mut() {
+            k.next += k.interval;
+        }
+    }
+
     /// Shifts every stored time back by whole drive periods (or whole time units).
     fn reorigin(&mut self, t: f64) -> f64 {
         let sim = &mut *self.sim;
-        let period = sim.drive.map_or(1.0, |d| d.period());
-        let shift = (t / period).floor() * period;
+        let period = sim.plate.map_or(1.0, |m| m.drive.period());
+        let periods = (t / period).floor();
+        let shift = periods * period;
+        if let Some(m) = sim.plate.as_mut() {
+            m.shift_origin(shift, periods);
+            sim.epoch_cycles += periods;
+        }
+        if let Some(k) = sim.kicks.as_mut() {
+            k.next -= shift;
+        }
+        sim.change_time -= shift;
         for f in sim.grains.flight.iter_mut() {
             f.t -= shift;
         }
@@ -589,13 +899,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             radius: r,
             ..
         } = g.flight[i];
-        let cell = sim.grid.cell_of(i);
-        let k = sim.grid.coords(cell);
+        let level = g.level[i] as usize;
+        let grid = &sim.levels.grids[level];
+        let cell = grid.cell_of(i);
+        let k = grid.coords(cell);
         let mut best = NO_EVENT;
 
         // Leaving the cell. Under gravity only z sees a parabola.
         for a in 0..3 {
-            let axis = &sim.grid.axes[a];
+            let axis = &grid.axes[a];
             let (lo, hi) = (axis.lower(k[a]), axis.upper(k[a]));
             let accel = if GRAVITY && a == 2 { sim.gravity } else { 0.0 };
             if let Some((dt, upper)) = leave_slab(p[a], v[a], accel, lo, hi) {
@@ -616,7 +928,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             if !sim.walls[a] {
                 continue;
             }
-            let count = sim.grid.axes[a].count;
+            let count = grid.axes[a].count;
             if k[a] == 0 && v[a] < 0.0 {
                 let dt = ((p[a] - r).max(0.0)) / -v[a];
                 if now + dt < best.time {
@@ -643,9 +955,34 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
         }
 
+        // A cylinder's wall: horizontal flight is straight even under gravity.
+        if let Some((cx, cy, radius)) = sim.cylinder {
+            if let Some(dt) = leave_circle(p.x - cx, p.y - cy, v.x, v.y, radius - r) {
+                if now + dt < best.time {
+                    best = Event {
+                        time: now + dt,
+                        kind: Kind::Cylinder,
+                    };
+                }
+            }
+        }
+
         // The lid, from the top row of cells.
-        if let Some(lid) = sim.lid {
-            if k[2] + 1 == sim.grid.axes[2].count && v.z > 0.0 {
+        if let (Some(lid), true, Some(motion)) = (sim.lid, sim.lid_shakes, sim.plate) {
+            if k[2] + 1 == grid.axes[2].count {
+                if let Some(t) =
+                    motion.first_lid_contact(sim.gravity, now, p.z + r, v.z, lid, best.time)
+                {
+                    if t < best.time {
+                        best = Event {
+                            time: t,
+                            kind: Kind::Lid,
+                        };
+                    }
+                }
+            }
+        } else if let Some(lid) = sim.lid {
+            if k[2] + 1 == grid.axes[2].count && v.z > 0.0 {
                 let gap = (lid - r - p.z).max(0.0);
                 let accel = if GRAVITY { sim.gravity } else { 0.0 };
                 if let Some(dt) = rise_to(gap, v.z, accel) {
@@ -660,7 +997,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
-        sim.grid.for_each_neighbour(cell, |j, shift| {
+        let mut pair = |j: usize, shift: DVec3| {
             if j == i {
                 return;
             }
@@ -697,14 +1034,28 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     },
                 };
             }
-        });
+        };
+        grid.for_each_neighbour(cell, &mut pair);
+        if sim.levels.grids.len() > 1 {
+            let (lo, hi) = grid.bounds(cell);
+            for (l, other) in sim.levels.grids.iter().enumerate() {
+                if l != level {
+                    let reach = r + sim.levels.radius[l];
+                    other.for_each_in_region(
+                        lo.map(|x| x - reach),
+                        hi.map(|x| x + reach),
+                        &mut pair,
+                    );
+                }
+            }
+        }
 
         // The plate, only for grains whose cell reaches below the plate's highest reach, and
         // only within the window before the best event so far.
-        if let Some(drive) = sim.drive {
-            if sim.grid.axes[2].lower(k[2]) - r <= drive.max_height() {
+        if let Some(motion) = sim.plate {
+            if grid.axes[2].lower(k[2]) - r <= motion.drive.max_height() {
                 if let Some(t) =
-                    drive.first_contact(sim.gravity, now, p.z - r, v.z, sim.rest_speed, best.time)
+                    motion.first_contact(sim.gravity, now, p.z - r, v.z, sim.rest_speed, best.time)
                 {
                     if t < best.time {
                         best = Event {
@@ -724,8 +1075,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         self.advance_grain(i);
         let sim = &mut *self.sim;
         sim.counters.cell_crossings += 1;
-        let mut k = sim.grid.coords(sim.grid.cell_of(i));
-        let count = sim.grid.axes[a].count;
+        let grid = &mut sim.levels.grids[sim.grains.level[i] as usize];
+        let mut k = grid.coords(grid.cell_of(i));
+        let count = grid.axes[a].count;
         if upper {
             if k[a] + 1 == count {
                 k[a] = 0;
@@ -739,8 +1091,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         } else {
             k[a] -= 1;
         }
-        let c = sim.grid.cell_at(k);
-        sim.grid.move_to(i, c);
+        let c = grid.cell_at(k);
+        grid.move_to(i, c);
         self.predict(i);
     }
 
@@ -748,7 +1100,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &*self.sim;
         let tc = sim.contact_time;
         let recent = |k: usize| sim.now - sim.grains.last_collision[k] < tc;
-        tc > 0.0 && (recent(i) || j.is_some_and(recent))
+        sim.tc_model && tc > 0.0 && (recent(i) || j.is_some_and(recent))
     }
 
     fn body(&self, i: usize) -> ContactBody {
@@ -784,13 +1136,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             sim.diagnostics.largest_pair_overlap = overlap;
         }
         let normal = dr / d;
-        let out = collide::<ROUGH>(
-            normal,
-            &self.body(i),
-            &self.body(j),
-            &self.sim.grain_grain,
-            elastic,
-        );
+        let (si, sj) = (g.species[i], g.species[j]);
+        let material = self.sim.material(si, sj);
+        let out = collide::<ROUGH>(normal, &self.body(i), &self.body(j), &material, elastic);
         let sim = &mut *self.sim;
         sim.pair_virial += dr.dot(out.impulse);
         let g = &mut sim.grains;
@@ -813,7 +1161,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     fn collide_wall(&mut self, i: usize, normal: DVec3, wall_velocity: DVec3) {
         let elastic = self.protected(i, None);
         let wall = ContactBody::wall(wall_velocity);
-        let out = collide::<ROUGH>(normal, &self.body(i), &wall, &self.sim.grain_wall, elastic);
+        let material = self.sim.wall_materials[self.sim.grains.species[i] as usize];
+        let out = collide::<ROUGH>(normal, &self.body(i), &wall, &material, elastic);
         let sim = &mut *self.sim;
         let g = &mut sim.grains;
         g.flight[i].velocity += out.dv1;
@@ -827,9 +1176,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
     fn hit_plate(&mut self, i: usize) {
         self.advance_grain(i);
-        let drive = self.sim.drive.expect("plate events need a drive");
+        let motion = self.sim.plate.expect("plate events need a drive");
         let now = self.sim.now;
-        let (zp, up) = (drive.height(now), drive.velocity(now));
+        let (zp, up) = (motion.height(now), motion.velocity(now));
         let g = &self.sim.grains;
         let gap = g.flight[i].position.z - g.flight[i].radius - zp;
         let approach = g.flight[i].velocity.z - up;
@@ -849,7 +1198,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         // which bounds the number of contacts per unit time (the Zeno sequence of e(vn) does not).
         let sim = &mut *self.sim;
         let separation = sim.grains.flight[i].velocity.z - up;
-        if separation < rest {
+        if sim.resting_lift && separation < rest {
             sim.grains.flight[i].velocity.z = up + rest;
             sim.counters.resting_lifts += 1;
             if approach >= 0.0 {
@@ -894,7 +1243,64 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
         let mut normal = DVec3::ZERO;
         normal[a] = if upper { -1.0 } else { 1.0 };
-        self.collide_wall(i, normal, DVec3::ZERO);
+        let wall_velocity = self.side_wall_velocity(a);
+        self.collide_wall(i, normal, wall_velocity);
+        self.sim.counters.wall_collisions += 1;
+        self.predict(i);
+    }
+
+    /// Velocity of a side wall (a < 2) or the fixed lid: the plate's if the walls shake with it.
+    fn side_wall_velocity(&self, a: usize) -> DVec3 {
+        match self.sim.plate {
+            Some(m) if a < 2 && self.sim.walls_shake => {
+                DVec3::new(0.0, 0.0, m.velocity(self.sim.now))
+            }
+            _ => DVec3::ZERO,
+        }
+    }
+
+    fn hit_cylinder(&mut self, i: usize) {
+        self.advance_grain(i);
+        let sim = &*self.sim;
+        let (cx, cy, radius) = sim.cylinder.expect("cylinder events need a cylinder");
+        let f = sim.grains.flight[i];
+        let (dx, dy) = (f.position.x - cx, f.position.y - cy);
+        let d = (dx * dx + dy * dy).sqrt();
+        let outward = DVec3::new(dx / d, dy / d, 0.0);
+        if d == 0.0 || f.velocity.dot(outward) <= 0.0 {
+            self.predict(i);
+            return;
+        }
+        let depth = d + f.radius - radius;
+        if depth > self.sim.diagnostics.largest_wall_overlap {
+            self.sim.diagnostics.largest_wall_overlap = depth;
+        }
+        let wall_velocity = self.side_wall_velocity(0);
+        self.collide_wall(i, -outward, wall_velocity);
+        self.sim.counters.wall_collisions += 1;
+        self.predict(i);
+    }
+
+    /// A lid at fixed height above the moving plate: the contact solves the same transcendental
+    /// equation as the plate's, so the gap is checked before acting.
+    fn hit_shaking_lid(&mut self, i: usize) {
+        self.advance_grain(i);
+        let sim = &*self.sim;
+        let motion = sim.plate.expect("a shaking lid needs a plate");
+        let lid = sim.lid.expect("lid events need a lid");
+        let now = sim.now;
+        let f = sim.grains.flight[i];
+        let (zl, ul) = (lid + motion.height(now), motion.velocity(now));
+        let gap = zl - (f.position.z + f.radius);
+        let approach = f.velocity.z - ul;
+        if gap > contact_tolerance(now, approach) || approach <= 0.0 {
+            self.predict(i);
+            return;
+        }
+        if -gap > self.sim.diagnostics.largest_wall_overlap {
+            self.sim.diagnostics.largest_wall_overlap = -gap;
+        }
+        self.collide_wall(i, -DVec3::Z, DVec3::new(0.0, 0.0, ul));
         self.sim.counters.wall_collisions += 1;
         self.predict(i);
     }
@@ -934,6 +1340,35 @@ fn leave_slab(x: f64, v: f64, accel: f64, lo: f64, hi: f64) -> Option<(f64, bool
     }
 }
 
+/// Time for a point at (x, y) from the axis, moving at (vx, vy), to reach distance `reach` from
+/// the axis moving outwards. One outside by round-off leaves at once if it is moving out, or
+/// when it turns outwards if it is moving in but misses the inside.
+#[inline]
+fn leave_circle(x: f64, y: f64, vx: f64, vy: f64, reach: f64) -> Option<f64> {
+    let a = vx * vx + vy * vy;
+    if a == 0.0 {
+        return None;
+    }
+    let b = x * vx + y * vy;
+    let c = x * x + y * y - reach * reach;
+    let disc = b * b - a * c;
+    if c >= 0.0 {
+        return Some(if b >= 0.0 {
+            0.0
+        } else if disc < 0.0 {
+            -b / a
+        } else {
+            (-b + disc.sqrt()) / a
+        });
+    }
+    // Inside: the positive root, in the form without cancellation.
+    Some(if b > 0.0 {
+        c / (-b - disc.sqrt())
+    } else {
+        (-b + disc.sqrt()) / a
+    })
+}
+
 /// Time for a point rising at v > 0 with deceleration `accel` to climb `gap` (≥ 0), if it does.
 #[inline]
 fn rise_to(gap: f64, v: f64, accel: f64) -> Option<f64> {
@@ -949,4 +1384,92 @@ fn rise_to(gap: f64, v: f64, accel: f64) -> Option<f64> {
     } else {
         Some(2.0 * gap / (v + disc.sqrt()))
     }
+}
+
+/// The first instant from `from` at which the plate's position is the same under `motion` and
+/// under `drive` taking over there, and the jump left if none is found within four periods.
+fn continuous_instant(motion: &PlateMotion, drive: Drive, from: f64) -> (f64, f64) {
+    let jump = |t: f64| motion.with_drive(t, drive).height(t) - motion.height(t);
+    let scale = 1e-12 * (1.0 + motion.drive.max_height().max(drive.max_height()));
+    let first = jump(from);
+    if first.abs() <= scale {
+        return (from, 0.0);
+    }
+    let step = motion.drive.period().min(drive.period()) / 256.0;
+    let (mut a, mut ja) = (from, first);
+    for k in 1..=1024 {
+        let b = from + k as f64 * step;
+        let jb = jump(b);
+        if jb.abs() <= scale {
+            return (b, 0.0);
+        }
+        if (ja < 0.0) != (jb < 0.0) {
+            let mut hi = b;
+            for _ in 0..200 {
+                let mid = 0.5 * (a + hi);
+                if mid <= a || mid >= hi {
+                    break;
+                }
+                let jm = jump(mid);
+                if (ja < 0.0) == (jm < 0.0) {
+                    a = mid;
+                    ja = jm;
+                } else {
+                    hi = mid;
+                }
+            }
+            return if ja.abs() <= jump(hi).abs() {
+                (a, 0.0)
+            } else {
+                (hi, 0.0)
+            };
+        }
+        a = b;
+        ja = jb;
+    }
+    (from, first.abs())
+}
+
+/// A tenth of the Enskog mean free time at the scene's initial temperature, with the
+/// Carnahan–Starling contact value (the seed's δ̄t ≈ 1/(10 ν_coll)).
+fn default_kick_interval(scene: &Scene) -> f64 {
+    let n = scene.n() as f64;
+    let volume: f64 = scene.container.size.iter().product();
+    let mut momentum = DVec3::ZERO;
+    let mut mass = 0.0;
+    let mut diameter = 0.0;
+    let mut grain_volume = 0.0;
+    for (k, v) in scene.grains.velocities.iter().enumerate() {
+        let sp = scene.species[scene.grains.species[k] as usize];
+        momentum += DVec3::from_array(*v) * sp.mass;
+        mass += sp.mass;
+        diameter += sp.diameter;
+        grain_volume += std::f64::consts::PI / 6.0 * sp.diameter.powi(3);
+    }
+    let mean_velocity = momentum / mass;
+    let kinetic: f64 = scene
+        .grains
+        .velocities
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            let sp = scene.species[scene.grains.species[k] as usize];
+            sp.mass * (DVec3::from_array(*v) - mean_velocity).length_squared()
+        })
+        .sum();
+    let temperature = if kinetic > 0.0 {
+        kinetic / (3.0 * n)
+    } else {
+        1.0
+    };
+    let (m, sigma) = (mass / n, diameter / n);
+    let phi = grain_volume / volume;
+    let contact = (1.0 - 0.5 * phi) / (1.0 - phi).powi(3);
+    let rate = 4.0
+        * (n / volume)
+        * sigma
+        * sigma
+        * contact
+        * (std::f64::consts::PI * temperature / m).sqrt();
+    0.1 / rate
 }

@@ -62,7 +62,20 @@ pub enum Vertical {
     Plate { lid: Option<f64> },
 }
 
-/// An axis-aligned box `[0, size[0]) × [0, size[1]) × [0, size[2])`.
+/// The horizontal outline of the container.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    /// Each horizontal axis periodic or walled, as `x` and `y` say.
+    #[default]
+    Box,
+    /// A vertical cylinder of diameter `size[0]` (= `size[1]`), its axis at the centre of the
+    /// square; `x` and `y` must be `walls`.
+    Cylinder,
+}
+
+/// An axis-aligned box `[0, size[0]) × [0, size[1]) × [0, size[2])`, or a cylinder inscribed in
+/// its horizontal square.
 ///
 /// With a plate, `size[2]` is the height the neighbour grid covers; grains above it are still
 /// tracked (the top row of cells is open), so it is a hint, not a wall.
@@ -72,21 +85,148 @@ pub struct Container {
     pub x: Side,
     pub y: Side,
     pub z: Vertical,
+    #[serde(default, skip_serializing_if = "is_box")]
+    pub shape: Shape,
+    /// Side walls move up and down with the plate: their velocity enters the friction of a
+    /// grain–wall collision (what makes kinks in the seed's experiments).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub walls_shake: bool,
+    /// The lid moves with the plate, keeping its height above it.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub lid_shakes: bool,
 }
 
-/// Collapse protection (DESIGN.md §4): the TC model of Luding and McNamara. A collision that
-/// comes within `contact_time` of either grain's previous collision is elastic and smooth.
+impl Container {
+    /// A box with the given sides and no shaking walls.
+    pub fn new(size: [f64; 3], x: Side, y: Side, z: Vertical) -> Container {
+        Container {
+            size,
+            x,
+            y,
+            z,
+            shape: Shape::Box,
+            walls_shake: false,
+            lid_shakes: false,
+        }
+    }
+
+    pub fn is_cylinder(&self) -> bool {
+        self.shape == Shape::Cylinder
+    }
+}
+
+fn is_box(s: &Shape) -> bool {
+    *s == Shape::Box
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Collapse protection (DESIGN.md §4), two rules sharing one time t_c, each switchable:
+/// - the TC model of Luding and McNamara: a collision that comes within `contact_time` of
+///   either grain's previous collision is elastic and smooth;
+/// - the resting-contact rule: a grain that would stay on the plate leaves it at
+///   ½(g + max|z̈_p|)·t_c, so its next contact comes no sooner than t_c.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Collapse {
     pub contact_time: f64,
+    #[serde(default = "yes")]
+    pub tc_model: bool,
+    #[serde(default = "yes")]
+    pub resting_lift: bool,
+}
+
+impl Collapse {
+    /// Both rules with time t_c.
+    pub fn with_contact_time(contact_time: f64) -> Collapse {
+        Collapse {
+            contact_time,
+            tc_model: true,
+            resting_lift: true,
+        }
+    }
 }
 
 impl Default for Collapse {
     fn default() -> Self {
-        Collapse {
-            contact_time: DEFAULT_CONTACT_TIME,
-        }
+        Collapse::with_contact_time(DEFAULT_CONTACT_TIME)
     }
+}
+
+/// A material for the collisions of grains of two species, overriding `grain_grain`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PairMaterial {
+    pub species: [u32; 2],
+    pub material: Material,
+}
+
+/// A material for the collisions of one species with the container, overriding `grain_wall`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WallMaterial {
+    pub species: u32,
+    pub material: Material,
+}
+
+/// White-noise heating (seed 5.2): every δt a few randomly chosen pairs of grains get opposite
+/// velocity kicks, so momentum is conserved. Each grain is kicked on average every
+/// `kick_interval` δ̄t with Δv = √(F·δ̄t)·G(0,1) per component, so that every velocity component
+/// diffuses at d⟨v²⟩/dt = F whatever the interval (with every grain kicked at every δt this is
+/// the seed's eq. 5.4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Heating {
+    /// F, in g^{3/2}σ^{1/2} (velocity² per time).
+    pub strength: f64,
+    /// δ̄t per grain, in √(σ/g); by default a tenth of the Enskog mean free time at the initial
+    /// temperature, as in the seed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kick_interval: Option<f64>,
+    /// Pairs kicked together at each kick time.
+    #[serde(default = "one")]
+    pub pairs: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// What a schedule entry changes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Setting {
+    /// Γ at the present frequency (the amplitude follows).
+    Gamma(f64),
+    /// f, keeping the amplitude (so Γ follows) and the phase.
+    Frequency(f64),
+    /// A₂, in σ.
+    SubharmonicAmplitude(f64),
+    /// Δφ₀, radians: a step in the subharmonic's phase.
+    PhaseShift(f64),
+    /// Δφ's modulation (depth 0 switches it off); it starts from zero at the change.
+    Modulation(crate::plate::Modulation),
+    /// μ of every grain–grain and grain–wall material.
+    Friction(f64),
+    /// e₀ of every grain–grain and grain–wall material.
+    Restitution(f64),
+    /// Every grain–grain material (pair overrides included).
+    GrainGrain(Material),
+    /// Every grain–wall material (species overrides included).
+    GrainWall(Material),
+}
+
+/// One scheduled change, at phase `phase` of drive cycle `cycle` (cycles counted from t = 0).
+/// A change of the plate's motion takes effect at the first instant from then at which the
+/// plate's position is the same under the old and the new motion, so the plate never jumps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Change {
+    pub cycle: u64,
+    #[serde(default)]
+    pub phase: f64,
+    pub set: Setting,
 }
 
 /// Default t_c in units of √(σ/g) (about 40 ns for the seed's 165 µm grains): small enough
@@ -140,8 +280,19 @@ pub struct Scene {
     pub species: Vec<Species>,
     pub grain_grain: Material,
     pub grain_wall: Material,
+    /// Per species-pair overrides of `grain_grain`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pair_materials: Vec<PairMaterial>,
+    /// Per species overrides of `grain_wall`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub wall_materials: Vec<WallMaterial>,
     #[serde(default)]
     pub collapse: Collapse,
+    /// Changes applied during the run, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub schedule: Vec<Change>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heating: Option<Heating>,
     /// Seed of the scene's random numbers (initial state and any stochastic forcing).
     pub seed: u64,
     pub grains: Grains,
@@ -178,7 +329,52 @@ impl Scene {
 
     /// Rough scenes carry angular velocities; smooth ones do no rotational work at all.
     pub fn is_rough(&self) -> bool {
-        !(self.grain_grain.is_smooth() && self.grain_wall.is_smooth())
+        let smooth = self.grain_grain.is_smooth()
+            && self.grain_wall.is_smooth()
+            && self.pair_materials.iter().all(|p| p.material.is_smooth())
+            && self.wall_materials.iter().all(|w| w.material.is_smooth());
+        let gains_friction = self.schedule.iter().any(|c| match c.set {
+            Setting::Friction(mu) => mu > 0.0,
+            Setting::GrainGrain(m) | Setting::GrainWall(m) => !m.is_smooth(),
+            _ => false,
+        });
+        !smooth || gains_friction
+    }
+
+    /// The grain–grain material of species a with b.
+    pub fn material(&self, a: u32, b: u32) -> Material {
+        self.pair_materials
+            .iter()
+            .rev()
+            .find(|p| p.species == [a, b] || p.species == [b, a])
+            .map_or(self.grain_grain, |p| p.material)
+    }
+
+    /// The grain–wall material of species a.
+    pub fn wall_material(&self, a: u32) -> Material {
+        self.wall_materials
+            .iter()
+            .rev()
+            .find(|w| w.species == a)
+            .map_or(self.grain_wall, |w| w.material)
+    }
+
+    /// The plate's highest reach over the whole schedule.
+    pub fn highest_plate_reach(&self) -> f64 {
+        let Some(mut d) = self.drive else {
+            return 0.0;
+        };
+        let mut reach = d.max_height();
+        for c in &self.schedule {
+            match c.set {
+                Setting::Gamma(gamma) => d = d.with_gamma(gamma, self.gravity),
+                Setting::Frequency(f) => d.frequency = f,
+                Setting::SubharmonicAmplitude(a2) => d.subharmonic_amplitude = a2,
+                _ => {}
+            }
+            reach = reach.max(d.max_height());
+        }
+        reach
     }
 
     pub fn max_diameter(&self) -> f64 {
@@ -211,6 +407,31 @@ impl Scene {
         }
         self.grain_grain.validate("grain_grain")?;
         self.grain_wall.validate("grain_wall")?;
+        let species_count = self.species.len() as u32;
+        let check_species = |field: String, s: u32| {
+            if s < species_count {
+                Ok(())
+            } else {
+                Err(Error::invalid(
+                    field,
+                    s,
+                    format!("must index the {species_count} species"),
+                ))
+            }
+        };
+        for (k, p) in self.pair_materials.iter().enumerate() {
+            check_species(format!("pair_materials[{k}].species[0]"), p.species[0])?;
+            check_species(format!("pair_materials[{k}].species[1]"), p.species[1])?;
+            p.material
+                .validate(&format!("pair_materials[{k}].material"))?;
+        }
+        for (k, w) in self.wall_materials.iter().enumerate() {
+            check_species(format!("wall_materials[{k}].species"), w.species)?;
+            w.material
+                .validate(&format!("wall_materials[{k}].material"))?;
+        }
+        self.validate_schedule()?;
+        self.validate_heating()?;
         if self.gravity > 0.0 {
             // Under gravity a grain can rest; t_c > 0 is what bounds the events it costs.
             check_positive("collapse.contact_time", self.collapse.contact_time)?;
@@ -225,6 +446,28 @@ impl Scene {
         ];
         for (axis, name) in names.iter().enumerate() {
             check_positive(name, self.container.size[axis])?;
+        }
+        let c = &self.container;
+        if c.is_cylinder() && (c.x != Side::Walls || c.y != Side::Walls || c.size[0] != c.size[1]) {
+            return Err(Error::invalid(
+                "container.shape",
+                "cylinder",
+                format!(
+                    "a cylinder needs x and y walls and a square (size[0] = size[1]; got {} × {})",
+                    c.size[0], c.size[1]
+                ),
+            ));
+        }
+        if (c.walls_shake || c.lid_shakes) && !self.has_plate() {
+            return Err(Error::invalid(
+                if c.walls_shake {
+                    "container.walls_shake"
+                } else {
+                    "container.lid_shakes"
+                },
+                true,
+                "walls can shake only with a plate (container.z)",
+            ));
         }
         for (axis, side) in [self.container.x, self.container.y].iter().enumerate() {
             let l = self.container.size[axis];
@@ -277,18 +520,112 @@ impl Scene {
                 })?;
                 drive.validate()?;
                 if let Some(lid) = lid {
-                    let lowest = drive.max_height() + sigma_max;
-                    if !lid.is_finite() || lid < lowest {
-                        return Err(Error::invalid(
-                            "lid",
-                            lid,
-                            format!("must be above the plate's highest reach plus a diameter ({lowest})"),
-                        ));
+                    if self.container.lid_shakes {
+                        if !lid.is_finite() || lid < sigma_max {
+                            return Err(Error::invalid(
+                                "lid",
+                                lid,
+                                format!("a lid shaking with the plate must stand at least a diameter ({sigma_max}) above it"),
+                            ));
+                        }
+                    } else {
+                        let lowest = self.highest_plate_reach() + sigma_max;
+                        if !lid.is_finite() || lid < lowest {
+                            return Err(Error::invalid(
+                                "lid",
+                                lid,
+                                format!("must be above the plate's highest reach plus a diameter ({lowest})"),
+                            ));
+                        }
                     }
+                } else if self.container.lid_shakes {
+                    return Err(Error::invalid(
+                        "container.lid_shakes",
+                        true,
+                        "needs a lid (container.z.lid)",
+                    ));
                 }
             }
         }
         self.validate_grains()
+    }
+
+    fn validate_schedule(&self) -> Result<()> {
+        if self.schedule.is_empty() {
+            return Ok(());
+        }
+        if self.drive.is_none() {
+            return Err(Error::invalid(
+                "schedule",
+                format!("{} changes", self.schedule.len()),
+                "changes are timed by drive cycles and need a driven plate",
+            ));
+        }
+        let mut previous = (0u64, 0.0f64);
+        for (k, c) in self.schedule.iter().enumerate() {
+            let field = |name: &str| format!("schedule[{k}].{name}");
+            if !(0.0..1.0).contains(&c.phase) {
+                return Err(Error::invalid(field("phase"), c.phase, "in [0, 1)"));
+            }
+            if (c.cycle, c.phase) < previous {
+                return Err(Error::invalid(
+                    field("cycle"),
+                    c.cycle as f64 + c.phase,
+                    format!(
+                        "changes must come in time order (the one before is at cycle {} + {})",
+                        previous.0, previous.1
+                    ),
+                ));
+            }
+            previous = (c.cycle, c.phase);
+            let set = |name: &str| format!("schedule[{k}].set.{name}");
+            match c.set {
+                Setting::Gamma(x) => check_non_negative(&set("gamma"), x)?,
+                Setting::Frequency(x) => check_positive(&set("frequency"), x)?,
+                Setting::SubharmonicAmplitude(x) => {
+                    check_non_negative(&set("subharmonic_amplitude"), x)?
+                }
+                Setting::PhaseShift(x) => {
+                    if !x.is_finite() {
+                        return Err(Error::invalid(set("phase_shift"), x, "must be finite"));
+                    }
+                }
+                Setting::Modulation(m) => {
+                    check_non_negative(&set("modulation.depth"), m.depth)?;
+                    check_positive(&set("modulation.frequency"), m.frequency)?;
+                }
+                Setting::Friction(x) => check_non_negative(&set("friction"), x)?,
+                Setting::Restitution(x) => check_range(&set("restitution"), x, 0.0, 1.0)?,
+                Setting::GrainGrain(m) => m.validate(&set("grain_grain"))?,
+                Setting::GrainWall(m) => m.validate(&set("grain_wall"))?,
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_heating(&self) -> Result<()> {
+        let Some(h) = self.heating else {
+            return Ok(());
+        };
+        if self.gravity != 0.0 {
+            return Err(Error::invalid(
+                "gravity",
+                self.gravity,
+                "must be 0 in a heated gas (heating)",
+            ));
+        }
+        check_positive("heating.strength", h.strength)?;
+        if let Some(dt) = h.kick_interval {
+            check_positive("heating.kick_interval", dt)?;
+        }
+        if h.pairs == 0 || 2 * h.pairs as usize > self.n() {
+            return Err(Error::invalid(
+                "heating.pairs",
+                h.pairs,
+                format!("at least 1 and at most half the grains ({})", self.n() / 2),
+            ));
+        }
+        Ok(())
     }
 
     fn validate_grains(&self) -> Result<()> {
@@ -372,6 +709,16 @@ impl Scene {
             position: p,
             reason,
         };
+        if c.is_cylinder() {
+            let radius = 0.5 * c.size[0];
+            let (dx, dy) = (p[0] - radius, p[1] - radius);
+            if (dx * dx + dy * dy).sqrt() > radius - r {
+                return Err(outside(format!(
+                    "the cylinder of diameter {} has its axis at ({radius}, {radius})",
+                    c.size[0]
+                )));
+            }
+        }
         for (axis, side) in [c.x, c.y].iter().enumerate() {
             let l = c.size[axis];
             let ok = match side {
@@ -394,6 +741,7 @@ impl Scene {
                     return Err(outside(format!("below the plate at z = {plate}")));
                 }
                 if let Some(lid) = lid {
+                    let lid = if c.lid_shakes { lid + plate } else { lid };
                     if p[2] + r > lid {
                         return Err(outside(format!("above the lid at z = {lid}")));
                     }

@@ -192,22 +192,24 @@ fn touching_stack(k: usize, width: f64) -> Simulation {
         }
     }
     let scene = Scene {
-        container: Container {
-            size: [width, width, 2.0 * k as f64],
-            x: Side::Walls,
-            y: Side::Walls,
-            z: Vertical::Plate {
+        container: Container::new(
+            [width, width, 2.0 * k as f64],
+            Side::Walls,
+            Side::Walls,
+            Vertical::Plate {
                 lid: Some(k as f64 + 2.0),
             },
-        },
+        ),
         gravity: 1.0,
         drive: Some(Drive::still()),
         species: vec![Species::unit()],
         grain_grain: Material::seed_default(),
         grain_wall: Material::seed_default(),
-        collapse: Collapse {
-            contact_time: CONTACT_TIME,
-        },
+        pair_materials: Vec::new(),
+        wall_materials: Vec::new(),
+        collapse: Collapse::with_contact_time(CONTACT_TIME),
+        schedule: Vec::new(),
+        heating: None,
         seed: 5,
         grains: granular_core::scene::Grains {
             species: vec![0; positions.len()],
