@@ -9,10 +9,14 @@ lengths are in σ, velocities in √(gσ) and times in √(σ/g).
     >>> sim = gr.Simulation(scene)
     >>> sim.run(cycles=2)
     >>> snap = sim.snapshot()
+
+Data: ``granular.export`` (LAMMPS dumps for OVITO, VTK files for ParaView).
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
+from . import export
+from ._files import WriteError
 from ._granular import RunError, SceneError
 from .scene import Scene
 from .simulation import Simulation
@@ -23,4 +27,4 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0+unknown"
 
-__all__ = ["Scene", "Simulation", "Snapshot", "SceneError", "RunError", "__version__"]
+__all__ = ["Scene", "Simulation", "Snapshot", "SceneError", "RunError", "WriteError", "export", "__version__"]
