@@ -10,14 +10,17 @@ lengths are in σ, velocities in √(gσ) and times in √(σ/g).
     >>> sim.run(cycles=2)
     >>> snap = sim.snapshot()
 
-Data: ``granular.export`` (LAMMPS dumps for OVITO, VTK files for ParaView).
+Data: ``granular.dataset`` (the Parquet dataset a run writes: :class:`DatasetWriter`,
+:func:`read_dataset`) and ``granular.export`` (LAMMPS dumps for OVITO, VTK files for
+ParaView).
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from . import export
+from . import dataset, export
 from ._files import WriteError
 from ._granular import RunError, SceneError
+from .dataset import DatasetWriter, read_dataset
 from .scene import Scene
 from .simulation import Simulation
 from .snapshot import Snapshot
@@ -27,4 +30,7 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0+unknown"
 
-__all__ = ["Scene", "Simulation", "Snapshot", "SceneError", "RunError", "WriteError", "export", "__version__"]
+__all__ = [
+    "Scene", "Simulation", "Snapshot", "SceneError", "RunError", "WriteError",
+    "DatasetWriter", "read_dataset", "dataset", "export", "__version__",
+]
