@@ -11,19 +11,20 @@ lengths are in σ, velocities in √(gσ) and times in √(σ/g).
     >>> snap = sim.snapshot()
 
 Data: ``granular.dataset`` (the Parquet dataset a run writes: :class:`DatasetWriter`,
-:func:`read_dataset`) and ``granular.export`` (LAMMPS dumps for OVITO, VTK files for
-ParaView).
+:func:`read_dataset`), ``granular.export`` (LAMMPS dumps for OVITO, VTK files for
+ParaView) and ``granular.units`` (SI and back, the drive's parametrizations).
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from . import dataset, export
+from . import dataset, export, units
 from ._files import WriteError
 from ._granular import RunError, SceneError
 from .dataset import DatasetWriter, read_dataset
 from .scene import Scene
 from .simulation import Simulation
 from .snapshot import Snapshot
+from .units import Units
 
 try:
     __version__ = _version("granular")
@@ -32,5 +33,5 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 
 __all__ = [
     "Scene", "Simulation", "Snapshot", "SceneError", "RunError", "WriteError",
-    "DatasetWriter", "read_dataset", "dataset", "export", "__version__",
+    "DatasetWriter", "read_dataset", "Units", "dataset", "export", "units", "__version__",
 ]
