@@ -140,6 +140,24 @@ def test_progress_bars(layer_scene, capsys):
     assert same_state(sim, quiet)
 
 
+def test_one_open_bar_follows_several_runs(layer_scene):
+    class Bar:
+        def __init__(self):
+            self.n, self.closed = 0.0, False
+
+        def update(self, amount):
+            self.n += amount
+
+        def close(self):
+            self.closed = True
+
+    bar = Bar()
+    sim = gr.Simulation(layer_scene)
+    sim.run(cycles=0.5, progress=bar)
+    sim.run(cycles=0.25, progress=bar)
+    assert bar.n == pytest.approx(0.75, rel=1e-12) and not bar.closed
+
+
 def test_ctrl_c_interrupts_and_leaves_the_simulation_usable():
     scene = gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=1)
     sim = gr.Simulation(scene)

@@ -52,13 +52,15 @@ class Simulation:
         *,
         cycles: float | None = None,
         events: int | None = None,
-        progress: bool = False,
+        progress: Any = False,
     ) -> None:
         """Runs for exactly one of: ``time`` (in √(σ/g)), ``cycles`` (drive periods; needs a
         plate) or ``events`` (events of any kind), counted from now.
 
-        ``progress=True`` shows a tqdm bar in that unit. Ctrl-C raises KeyboardInterrupt
-        within one chunk of events and leaves the simulation usable. Raises
+        ``progress=True`` shows a tqdm bar in that unit; an open tqdm bar (anything with an
+        ``update`` method) is advanced in that unit instead and left open, so that one bar
+        can follow several calls. Ctrl-C raises KeyboardInterrupt within one chunk of
+        events and leaves the simulation usable. Raises
         :class:`granular.RunError` (a ``RuntimeError``) if grains jam so that events repeat
         without time advancing.
         """
@@ -90,7 +92,7 @@ class Simulation:
                 total, unit = value, "cycles"
             budget = None
 
-        bar = _progress_bar(progress, total, unit)
+        bar, own_bar = _progress_bar(progress, total, unit)
         try:
             shown = 0.0
             while True:
@@ -109,7 +111,7 @@ class Simulation:
                 if budget is not None:
                     budget -= done
         finally:
-            if bar is not None:
+            if own_bar:
                 bar.close()
 
     def _measure(self, name: str, start_time: float, start_events: int) -> float:
@@ -210,13 +212,17 @@ class Simulation:
         return f"Simulation(n={self.n}, time={self.time:.6g}{cycles}, events={self.counters['events']})"
 
 
-def _progress_bar(progress: bool, total: float, unit: str):
+def _progress_bar(progress: Any, total: float, unit: str):
+    """(bar, whether this run opened it and so closes it)."""
+    if hasattr(progress, "update"):
+        return progress, False
     if not progress:
-        return None
+        return None, False
     from tqdm.auto import tqdm
 
     fmt = None
     if unit != "events":
         fmt = "{l_bar}{bar}| {n:.3g}/{total:.3g} " + unit + " [{elapsed}<{remaining}]"
-    return tqdm(total=total, unit=unit, bar_format=fmt, unit_scale=(unit == "events"), dynamic_ncols=True)
+    bar = tqdm(total=total, unit=unit, bar_format=fmt, unit_scale=(unit == "events"), dynamic_ncols=True)
+    return bar, True
 
