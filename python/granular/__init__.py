@@ -9,18 +9,29 @@ lengths are in σ, velocities in √(gσ) and times in √(σ/g).
     >>> sim = gr.Simulation(scene)
     >>> sim.run(cycles=2)
     >>> snap = sim.snapshot()
+
+Data: ``granular.dataset`` (the Parquet dataset a run writes: :class:`DatasetWriter`,
+:func:`read_dataset`), ``granular.export`` (LAMMPS dumps for OVITO, VTK files for
+ParaView) and ``granular.units`` (SI and back, the drive's parametrizations).
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
+from . import dataset, export, units
+from ._files import WriteError
 from ._granular import RunError, SceneError
+from .dataset import DatasetWriter, read_dataset
 from .scene import Scene
 from .simulation import Simulation
 from .snapshot import Snapshot
+from .units import Units
 
 try:
     __version__ = _version("granular")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0+unknown"
 
-__all__ = ["Scene", "Simulation", "Snapshot", "SceneError", "RunError", "__version__"]
+__all__ = [
+    "Scene", "Simulation", "Snapshot", "SceneError", "RunError", "WriteError",
+    "DatasetWriter", "read_dataset", "Units", "dataset", "export", "units", "__version__",
+]
