@@ -204,6 +204,46 @@ struct Kicks {
     next: f64,
 }
 
+/// The order in which grains are kicked: a fresh random permutation each round, so every grain
+/// is kicked exactly once per round and the kicks a grain receives over a round sum to an
+/// exact Gaussian (random picks would give each grain a Poisson number of kicks, whose excess
+/// kurtosis 3/k would leak into the velocity distribution).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct KickOrder {
+    order: Vec<u32>,
+    cursor: usize,
+}
+
+impl KickOrder {
+    fn new(n: usize) -> KickOrder {
+        KickOrder {
+            order: (0..n as u32).collect(),
+            cursor: n,
+        }
+    }
+
+    /// The next grain to kick, other than `not` (a pair's first grain).
+    fn next(&mut self, rng: &mut Rng, not: Option<usize>) -> usize {
+        if self.cursor == self.order.len() {
+            for k in (1..self.order.len()).rev() {
+                let m = (rng.uniform() * (k + 1) as f64) as usize % (k + 1);
+                self.order.swap(k, m);
+            }
+            self.cursor = 0;
+            if let Some(first) = not {
+                // A round ends inside a pair: its first grain must not be its second.
+                if self.order[0] as usize == first {
+                    let last = self.order.len() - 1;
+                    self.order.swap(0, last);
+                }
+            }
+        }
+        let i = self.order[self.cursor] as usize;
+        self.cursor += 1;
+        i
+    }
+}
+
 /// A running simulation: the scene it started from and everything that has evolved since.
 #[derive(Debug, Clone)]
 pub struct Simulation {
@@ -224,6 +264,7 @@ pub struct Simulation {
     pair_virial: f64,
     rng: Rng,
     kicks: Option<Kicks>,
+    kick_order: KickOrder,
     /// The next schedule entry to apply, and the local time it applies at.
     next_change: usize,
     change_time: f64,
@@ -331,6 +372,7 @@ impl Simulation {
             pair_virial: 0.0,
             rng: Rng::new(scene.seed ^ 0x6b69_636b_7365_6564),
             kicks,
+            kick_order: KickOrder::new(n),
             next_change: 0,
             change_time: f64::INFINITY,
             gravity: scene.gravity,
@@ -797,12 +839,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     /// White-noise heating: random pairs get opposite kicks, momentum conserved.
     fn kick(&mut self) {
         let kicks = self.sim.kicks.expect("kick events need heating");
-        let n = self.sim.n();
         let mut kicked = Vec::with_capacity(2 * kicks.pairs as usize);
         for _ in 0..kicks.pairs {
-            let rng = &mut self.sim.rng;
-            let i = (rng.uniform() * n as f64) as usize % n;
-            let j = (i + 1 + (rng.uniform() * (n - 1) as f64) as usize % (n - 1)) % n;
+            let sim = &mut *self.sim;
+            let i = sim.kick_order.next(&mut sim.rng, None);
+            let j = sim.kick_order.next(&mut sim.rng, Some(i));
+            let rng = &mut sim.rng;
             let xi = DVec3::new(rng.normal(), rng.normal(), rng.normal()) * kicks.spread;
             self.advance_grain(i);
             self.advance_grain(j);

@@ -6,7 +6,9 @@ use crate::collision::{Material, RestitutionLaw};
 use crate::error::{check_positive, check_range, Error, Result};
 use crate::plate::Drive;
 use crate::rng::Rng;
-use crate::scene::{Collapse, Container, Grains, Heating, Scene, Shape, Side, Species, Vertical};
+use crate::scene::{
+    Change, Collapse, Container, Grains, Heating, Scene, Setting, Shape, Side, Species, Vertical,
+};
 
 /// Elastic smooth hard spheres in a periodic cube, no gravity, at temperature T = 1
 /// (m⟨v_x²⟩ = 1), zero total momentum, starting from a face-centred cubic lattice.
@@ -270,6 +272,52 @@ pub enum LayerContainer {
     Box { x: Side, y: Side },
     /// A vertical cylinder of this diameter, in σ (the seed's circular containers, 294σ).
     Cylinder { diameter: f64 },
+}
+
+/// The seed's quasi-static ramp (section 4.4.1) as a schedule: Γ goes from `from` to `to` in
+/// steps of `step`, one step every `every_cycles` drive cycles, each at phase 0 (where the
+/// plate is at its rest height whatever Γ, so the change is immediate); with `back`, it then
+/// returns to `from` the same way. The scene's own Γ is `from`.
+pub fn gamma_ramp(
+    from: f64,
+    to: f64,
+    step: f64,
+    every_cycles: u64,
+    back: bool,
+) -> Result<Vec<Change>> {
+    check_positive("from", from)?;
+    check_positive("to", to)?;
+    check_positive("step", step)?;
+    if every_cycles == 0 {
+        return Err(Error::invalid(
+            "every_cycles",
+            0.0,
+            "must be at least 1 (cycles between steps)",
+        ));
+    }
+    let steps = ((to - from).abs() / step).round() as u64;
+    if steps == 0 || steps > 1_000_000 {
+        return Err(Error::invalid(
+            "step",
+            step,
+            format!(
+                "must divide |to - from| = {} into 1 to 10^6 steps",
+                (to - from).abs()
+            ),
+        ));
+    }
+    // Each value is computed from the ends, so the ramp lands exactly on `to` and back on `from`.
+    let level = |k: u64| from + (to - from) * k as f64 / steps as f64;
+    let down = (1..=steps).map(|k| (k, level(k)));
+    let up = (1..=steps).map(|k| (steps + k, level(steps - k)));
+    let changes = down.chain(up.take(if back { steps as usize } else { 0 }));
+    Ok(changes
+        .map(|(k, gamma)| Change {
+            cycle: k * every_cycles,
+            phase: 0.0,
+            set: Setting::Gamma(gamma),
+        })
+        .collect())
 }
 
 /// Parameters of a vibrated layer, named as in the Python API.
