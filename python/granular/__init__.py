@@ -10,6 +10,15 @@ lengths are in σ, velocities in √(gσ) and times in √(σ/g).
     >>> sim.run(cycles=2)
     >>> snap = sim.snapshot()
 
+Scenes vary by builders that return new scenes: schedules (:class:`Change`,
+:func:`gamma_ramp`), per-species materials, white-noise heating and collapse protection;
+``granular.theory`` holds the kinetic-theory values the gas presets are built on.
+
+    >>> mixture = gr.Scene.vibrated_layer(container="cylinder", diameter=30, depth=2,
+    ...                                   species=[gr.Species(1.0), gr.Species(1.5, density=0.5)],
+    ...                                   composition=[0.8, 0.2])
+    >>> ramped = mixture.with_schedule(gr.gamma_ramp(3.0, 4.0, 0.25, every_cycles=50))
+
 Data: ``granular.dataset`` (the Parquet dataset a run writes: :class:`DatasetWriter`,
 :func:`read_dataset`), ``granular.export`` (LAMMPS dumps for OVITO, VTK files for
 ParaView) and ``granular.units`` (SI and back, the drive's parametrizations).
@@ -17,11 +26,12 @@ ParaView) and ``granular.units`` (SI and back, the drive's parametrizations).
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from . import dataset, export, units
+from . import dataset, export, schedule, theory, units
 from ._files import WriteError
 from ._granular import RunError, SceneError
 from .dataset import DatasetWriter, read_dataset
-from .scene import Scene
+from .scene import Scene, Species
+from .schedule import Change, gamma_ramp
 from .simulation import Simulation
 from .snapshot import Snapshot
 from .units import Units
@@ -32,6 +42,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0+unknown"
 
 __all__ = [
-    "Scene", "Simulation", "Snapshot", "SceneError", "RunError", "WriteError",
-    "DatasetWriter", "read_dataset", "Units", "dataset", "export", "units", "__version__",
+    "Scene", "Species", "Change", "gamma_ramp", "Simulation", "Snapshot", "SceneError", "RunError",
+    "WriteError", "DatasetWriter", "read_dataset", "Units", "dataset", "export", "schedule", "theory",
+    "units", "__version__",
 ]

@@ -14,6 +14,7 @@ import numbers
 from typing import Any
 
 from . import _granular
+from ._args import integer
 from .scene import Scene
 from .snapshot import Snapshot
 
@@ -165,15 +166,33 @@ class Simulation:
         return self._native.pair_virial
 
     @property
+    def drive(self) -> dict | None:
+        """The plate's motion now, as :attr:`Scene.drive` gives it at t = 0 (it follows the
+        schedule); None without a plate."""
+        return self._native.drive
+
+    def material(self, a: int, b: int) -> dict:
+        """The grain–grain material of species a with b now (it follows the schedule)."""
+        return self._native.material(_index("a", a), _index("b", b))
+
+    def wall_material(self, a: int) -> dict:
+        """The grain–wall material of species a now (it follows the schedule)."""
+        return self._native.wall_material(_index("a", a))
+
+    @property
     def counters(self) -> dict[str, int]:
         """Event counts so far: events (all kinds), pair_collisions, plate_collisions,
         wall_collisions (side walls and lid), cell_crossings, stale_events,
-        protected_collisions (made elastic by collapse protection), resting_lifts."""
+        protected_collisions (made elastic by collapse protection), resting_lifts, kicks
+        (kick times of white-noise heating, each kicking ``heating["pairs"]`` pairs) and
+        schedule_changes (schedule entries applied)."""
         return self._native.counters
 
     @property
     def diagnostics(self) -> dict[str, float]:
-        """Error figures so far: largest_pair_overlap and largest_wall_overlap (σ) at contact."""
+        """Error figures so far: largest_pair_overlap and largest_wall_overlap (σ) at contact,
+        and largest_plate_jump (σ), the largest jump of the plate's position at a scheduled
+        change (0 when every change found an instant of equal position)."""
         return self._native.diagnostics
 
     def kinetic_energy(self) -> tuple[float, float]:
@@ -210,6 +229,10 @@ class Simulation:
     def __repr__(self) -> str:
         cycles = "" if self.cycles is None else f", cycles={self.cycles:.6g}"
         return f"Simulation(n={self.n}, time={self.time:.6g}{cycles}, events={self.counters['events']})"
+
+
+def _index(name: str, value: Any) -> int:
+    return integer(name, value, 0, 2**32 - 1)
 
 
 def _progress_bar(progress: Any, total: float, unit: str):

@@ -4,18 +4,26 @@
 //! rejection of user input comes from the core as a `granular_core::Error` and reaches Python
 //! as `SceneError` (a `ValueError`) carrying the core's message, which names the field and the
 //! value; a run that cannot go on (`Error::Stalled`) raises `RunError` (a `RuntimeError`).
-//! Nothing here panics on user input.
+//! What only the Python forms can get wrong (a container or a restitution law named by a
+//! string, a species index out of range) is rejected here, worded the same way. Nothing here
+//! panics on user input.
 //!
 //! Units: grain diameter σ = 1, mass m = 1, gravity g = 1; time in √(σ/g).
 
-use granular_core::presets::{self, VibratedLayer};
-use granular_core::{Counters, Diagnostics, Material, Progress, RestitutionLaw, Vertical};
+use std::fmt::Display;
+
+use granular_core::plate::Modulation;
+use granular_core::presets::{self, LayerContainer, VibratedLayer};
+use granular_core::scene::{Change, Heating, PairMaterial, Setting, Shape, WallMaterial};
+use granular_core::{
+    Counters, Diagnostics, Drive, Material, Progress, RestitutionLaw, Side, Species, Vertical,
+};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyFloat};
 
 create_exception!(
     granular._granular,
@@ -87,6 +95,163 @@ fn material_dict<'py>(py: Python<'py>, m: &Material) -> PyResult<Bound<'py, PyDi
     Ok(d)
 }
 
+/// A `SceneError` worded as the core words its own: the field, the value, what was expected.
+fn invalid(field: impl Display, value: impl Display, expected: impl Display) -> PyErr {
+    SceneError::new_err(format!("invalid {field} = {value}: {expected}"))
+}
+
+/// A material as Python hands it over: (restitution, law, crossover_velocity, friction,
+/// beta0), with law "constant" (no crossover velocity) or "velocity_dependent". The numbers
+/// are checked by the core with the rest of the scene.
+type MaterialArgs = (f64, String, Option<f64>, f64, f64);
+
+fn material_from(
+    field: &str,
+    (restitution, law, crossover, friction, beta0): MaterialArgs,
+) -> PyResult<Material> {
+    let law = match (law.as_str(), crossover) {
+        ("constant", None) => RestitutionLaw::Constant,
+        ("velocity_dependent", Some(crossover_velocity)) => {
+            RestitutionLaw::VelocityDependent { crossover_velocity }
+        }
+        ("constant", Some(v)) => {
+            return Err(invalid(
+                format!("{field}.crossover_velocity"),
+                v,
+                "only a velocity_dependent law has a crossover velocity",
+            ))
+        }
+        ("velocity_dependent", None) => {
+            return Err(invalid(
+                format!("{field}.crossover_velocity"),
+                "None",
+                "a velocity_dependent law needs its crossover velocity (in √(gσ))",
+            ))
+        }
+        (other, _) => {
+            return Err(invalid(
+                format!("{field}.law"),
+                format!("{other:?}"),
+                "must be \"constant\" or \"velocity_dependent\"",
+            ))
+        }
+    };
+    Ok(Material {
+        restitution,
+        law,
+        friction,
+        beta0,
+    })
+}
+
+fn modulation_dict<'py>(py: Python<'py>, m: &Modulation) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("depth", m.depth)?;
+    d.set_item("frequency", m.frequency)?;
+    Ok(d)
+}
+
+/// The drive as a dict: amplitude A (σ), frequency f (1/√(σ/g)), gamma Γ = max|z̈_p|/g,
+/// subharmonic_amplitude A₂ (σ), phase_shift Δφ₀ (rad), modulation {depth (rad), frequency
+/// (1/√(σ/g))} or None.
+fn drive_dict<'py>(py: Python<'py>, d: &Drive, gravity: f64) -> PyResult<Bound<'py, PyDict>> {
+    let dict = PyDict::new(py);
+    dict.set_item("amplitude", d.amplitude)?;
+    dict.set_item("frequency", d.frequency)?;
+    dict.set_item("gamma", d.gamma(gravity))?;
+    dict.set_item("subharmonic_amplitude", d.subharmonic_amplitude)?;
+    dict.set_item("phase_shift", d.phase_shift)?;
+    match d.modulation {
+        Some(m) => dict.set_item("modulation", modulation_dict(py, &m)?)?,
+        None => dict.set_item("modulation", py.None())?,
+    }
+    Ok(dict)
+}
+
+/// A schedule entry as Python hands it over: (cycle, phase, setting, value).
+type ChangeArgs<'py> = (u64, f64, String, Bound<'py, PyAny>);
+
+/// A schedule entry as Python gets it back, in the same form.
+type ChangeTuple<'py> = (u64, f64, &'static str, Bound<'py, PyAny>);
+
+/// A per-species-pair material as Python gets it back: ((a, b), material).
+type PairTuple<'py> = ((u32, u32), Bound<'py, PyDict>);
+
+/// The core's change from its Python form: the value a number, (depth, frequency) for
+/// `modulation`, or a material (as [`MaterialArgs`]) for `grain_grain` and `grain_wall`.
+fn change_from(k: usize, (cycle, phase, setting, value): ChangeArgs<'_>) -> PyResult<Change> {
+    let field = format!("schedule[{k}].{setting}");
+    let wrong = |expected: &str| invalid(&field, value.to_string(), expected);
+    let number = || {
+        value
+            .extract::<f64>()
+            .map_err(|_| wrong("must be a number"))
+    };
+    let material = || {
+        let m = value
+            .extract::<MaterialArgs>()
+            .map_err(|_| wrong("must be a material"))?;
+        material_from(&field, m)
+    };
+    let set = match setting.as_str() {
+        "gamma" => Setting::Gamma(number()?),
+        "frequency" => Setting::Frequency(number()?),
+        "subharmonic_amplitude" => Setting::SubharmonicAmplitude(number()?),
+        "phase_shift" => Setting::PhaseShift(number()?),
+        "modulation" => {
+            let (depth, frequency) = value
+                .extract::<(f64, f64)>()
+                .map_err(|_| wrong("must be (depth, frequency)"))?;
+            Setting::Modulation(Modulation { depth, frequency })
+        }
+        "friction" => Setting::Friction(number()?),
+        "restitution" => Setting::Restitution(number()?),
+        "grain_grain" => Setting::GrainGrain(material()?),
+        "grain_wall" => Setting::GrainWall(material()?),
+        other => {
+            return Err(invalid(
+                format!("schedule[{k}]"),
+                format!("{other:?}"),
+                "must set one of gamma, frequency, subharmonic_amplitude, phase_shift, \
+                 modulation, friction, restitution, grain_grain, grain_wall",
+            ))
+        }
+    };
+    Ok(Change { cycle, phase, set })
+}
+
+/// A change in its Python form: numbers as floats, a modulation and materials as dicts.
+fn change_tuple<'py>(py: Python<'py>, c: &Change) -> PyResult<ChangeTuple<'py>> {
+    let number = |x: f64| PyFloat::new(py, x).into_any();
+    let (setting, value) = match &c.set {
+        Setting::Gamma(x) => ("gamma", number(*x)),
+        Setting::Frequency(x) => ("frequency", number(*x)),
+        Setting::SubharmonicAmplitude(x) => ("subharmonic_amplitude", number(*x)),
+        Setting::PhaseShift(x) => ("phase_shift", number(*x)),
+        Setting::Modulation(m) => ("modulation", modulation_dict(py, m)?.into_any()),
+        Setting::Friction(x) => ("friction", number(*x)),
+        Setting::Restitution(x) => ("restitution", number(*x)),
+        Setting::GrainGrain(m) => ("grain_grain", material_dict(py, m)?.into_any()),
+        Setting::GrainWall(m) => ("grain_wall", material_dict(py, m)?.into_any()),
+    };
+    Ok((c.cycle, c.phase, setting, value))
+}
+
+/// `a` if it indexes one of `count` species.
+fn species_index(name: &str, a: u32, count: usize) -> PyResult<u32> {
+    if (a as usize) < count {
+        Ok(a)
+    } else {
+        Err(invalid(name, a, format!("must index the {count} species")))
+    }
+}
+
+/// The scene if the core accepts it.
+fn validated(inner: granular_core::Scene) -> PyResult<PyScene> {
+    inner.validate().map_err(core_error)?;
+    Ok(PyScene { inner })
+}
+
 /// A validated scene: container, gravity, drive, species, materials, collapse protection,
 /// seed and initial grains. Immutable; builders return new scenes.
 #[pyclass(
@@ -112,27 +277,121 @@ impl PyScene {
             .map_err(core_error)
     }
 
-    /// A layer of `depth`·lx·ly grains on a plate shaken at Γ and f* = f·√(depth), both
-    /// horizontal axes periodic.
+    /// Smooth grains with constant restitution e in a periodic cube without gravity, started
+    /// at temperature 1 on an fcc lattice: the homogeneous cooling state.
     #[staticmethod]
+    fn free_cooling(
+        n: usize,
+        packing_fraction: f64,
+        restitution: f64,
+        seed: u64,
+    ) -> PyResult<Self> {
+        presets::free_cooling(n, packing_fraction, restitution, seed)
+            .map(|inner| PyScene { inner })
+            .map_err(core_error)
+    }
+
+    /// `free_cooling`'s grains under white-noise heating that balances their collisional loss
+    /// at temperature 1.
+    #[staticmethod]
+    fn heated_gas(n: usize, packing_fraction: f64, restitution: f64, seed: u64) -> PyResult<Self> {
+        presets::heated_gas(n, packing_fraction, restitution, seed)
+            .map(|inner| PyScene { inner })
+            .map_err(core_error)
+    }
+
+    /// A layer of grains on a plate shaken at Γ and f* = f·√(depth), in a box (`periodic`
+    /// says which horizontal axes wrap; default both) or a cylinder of `diameter`. Species are
+    /// (diameter, mass, inertia_factor); an empty list is one species of reference grains.
+    #[staticmethod]
+    #[pyo3(signature = (*, lx, ly, container, diameter, periodic, walls_shake, depth, gamma,
+                        f_star, subharmonic, phase, species, composition, restitution,
+                        friction, beta0, seed))]
     #[allow(clippy::too_many_arguments)]
     fn vibrated_layer(
         lx: f64,
         ly: f64,
+        container: &str,
+        diameter: Option<f64>,
+        periodic: Option<(bool, bool)>,
+        walls_shake: bool,
         depth: f64,
         gamma: f64,
         f_star: f64,
+        subharmonic: f64,
+        phase: f64,
+        species: Vec<(f64, f64, f64)>,
+        composition: Vec<f64>,
         restitution: f64,
         friction: f64,
         beta0: f64,
         seed: u64,
     ) -> PyResult<Self> {
+        let side = |periodic: bool| {
+            if periodic {
+                Side::Periodic
+            } else {
+                Side::Walls
+            }
+        };
+        let container = match container {
+            "box" => {
+                if let Some(d) = diameter {
+                    return Err(invalid(
+                        "diameter",
+                        d,
+                        "only a cylinder has a diameter; a box takes lx and ly",
+                    ));
+                }
+                let (x, y) = periodic.unwrap_or((true, true));
+                LayerContainer::Box {
+                    x: side(x),
+                    y: side(y),
+                }
+            }
+            "cylinder" => {
+                if let Some((x, y)) = periodic {
+                    if x || y {
+                        let python = |b: bool| if b { "True" } else { "False" };
+                        return Err(invalid(
+                            "periodic",
+                            format!("({}, {})", python(x), python(y)),
+                            "a cylinder is walled all round",
+                        ));
+                    }
+                }
+                let diameter = diameter.ok_or_else(|| {
+                    invalid("diameter", "None", "a cylinder needs its diameter (in σ)")
+                })?;
+                LayerContainer::Cylinder { diameter }
+            }
+            other => {
+                return Err(invalid(
+                    "container",
+                    format!("{other:?}"),
+                    "must be \"box\" or \"cylinder\"",
+                ))
+            }
+        };
         let p = VibratedLayer {
             lx,
             ly,
+            container,
+            walls_shake,
             depth,
             gamma,
             f_star,
+            subharmonic,
+            phase,
+            species: species
+                .into_iter()
+                .map(|(diameter, mass, inertia_factor)| Species {
+                    diameter,
+                    mass,
+                    inertia_factor,
+                })
+                .collect(),
+            composition,
             restitution,
             friction,
             beta0,
@@ -141,6 +400,96 @@ impl PyScene {
         presets::vibrated_layer(&p)
             .map(|inner| PyScene { inner })
             .map_err(core_error)
+    }
+
+    /// The same scene with this schedule (replacing any it had): changes as
+    /// (cycle, phase, setting, value), in time order.
+    fn with_schedule(&self, changes: Vec<ChangeArgs<'_>>) -> PyResult<Self> {
+        let mut scene = self.inner.clone();
+        scene.schedule = changes
+            .into_iter()
+            .enumerate()
+            .map(|(k, c)| change_from(k, c))
+            .collect::<PyResult<_>>()?;
+        validated(scene)
+    }
+
+    /// The same scene with other materials: `grain_grain` and `grain_wall` replace the
+    /// defaults when given; `pairs` ((a, b), material) and `walls` (a, material) replace the
+    /// per-species overrides when given.
+    #[pyo3(signature = (grain_grain=None, grain_wall=None, pairs=None, walls=None))]
+    fn with_materials(
+        &self,
+        grain_grain: Option<MaterialArgs>,
+        grain_wall: Option<MaterialArgs>,
+        pairs: Option<Vec<((u32, u32), MaterialArgs)>>,
+        walls: Option<Vec<(u32, MaterialArgs)>>,
+    ) -> PyResult<Self> {
+        let mut scene = self.inner.clone();
+        if let Some(m) = grain_grain {
+            scene.grain_grain = material_from("grain_grain", m)?;
+        }
+        if let Some(m) = grain_wall {
+            scene.grain_wall = material_from("grain_wall", m)?;
+        }
+        if let Some(pairs) = pairs {
+            scene.pair_materials = pairs
+                .into_iter()
+                .enumerate()
+                .map(|(k, ((a, b), m))| {
+                    Ok(PairMaterial {
+                        species: [a, b],
+                        material: material_from(&format!("pair_materials[{k}].material"), m)?,
+                    })
+                })
+                .collect::<PyResult<_>>()?;
+        }
+        if let Some(walls) = walls {
+            scene.wall_materials = walls
+                .into_iter()
+                .enumerate()
+                .map(|(k, (a, m))| {
+                    Ok(WallMaterial {
+                        species: a,
+                        material: material_from(&format!("wall_materials[{k}].material"), m)?,
+                    })
+                })
+                .collect::<PyResult<_>>()?;
+        }
+        validated(scene)
+    }
+
+    /// The same scene with white-noise heating of `strength` F (None: without heating).
+    #[pyo3(signature = (strength, kick_interval=None, pairs=1))]
+    fn with_heating(
+        &self,
+        strength: Option<f64>,
+        kick_interval: Option<f64>,
+        pairs: u32,
+    ) -> PyResult<Self> {
+        let mut scene = self.inner.clone();
+        scene.heating = strength.map(|strength| Heating {
+            strength,
+            kick_interval,
+            pairs,
+        });
+        validated(scene)
+    }
+
+    /// The same scene with collapse protection changed where given.
+    #[pyo3(signature = (contact_time=None, tc_model=None, resting_lift=None))]
+    fn with_collapse(
+        &self,
+        contact_time: Option<f64>,
+        tc_model: Option<bool>,
+        resting_lift: Option<bool>,
+    ) -> PyResult<Self> {
+        let mut scene = self.inner.clone();
+        let c = &mut scene.collapse;
+        c.contact_time = contact_time.unwrap_or(c.contact_time);
+        c.tc_model = tc_model.unwrap_or(c.tc_model);
+        c.resting_lift = resting_lift.unwrap_or(c.resting_lift);
+        validated(scene)
     }
 
     /// The same scene with grains placed by hand: positions and (optionally) velocities as
@@ -243,7 +592,7 @@ impl PyScene {
         self.inner.drive.map(|d| d.frequency)
     }
 
-    /// Γ = A(2πf)²/g (None without a drive).
+    /// Γ = max|z̈_p|/g (None without a drive).
     #[getter]
     fn gamma(&self) -> Option<f64> {
         let g = self.inner.gravity;
@@ -290,6 +639,105 @@ impl PyScene {
     #[getter]
     fn grain_wall<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         material_dict(py, &self.inner.grain_wall)
+    }
+
+    /// "box" or "cylinder".
+    #[getter]
+    fn container(&self) -> &'static str {
+        match self.inner.container.shape {
+            Shape::Box => "box",
+            Shape::Cylinder => "cylinder",
+        }
+    }
+
+    #[getter]
+    fn walls_shake(&self) -> bool {
+        self.inner.container.walls_shake
+    }
+
+    /// The drive at t = 0 (see `drive_dict`), None without a plate.
+    #[getter]
+    fn drive<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.inner
+            .drive
+            .map(|d| drive_dict(py, &d, self.inner.gravity))
+            .transpose()
+    }
+
+    /// The schedule as (cycle, phase, setting, value) tuples.
+    #[getter]
+    fn schedule<'py>(&self, py: Python<'py>) -> PyResult<Vec<ChangeTuple<'py>>> {
+        self.inner
+            .schedule
+            .iter()
+            .map(|c| change_tuple(py, c))
+            .collect()
+    }
+
+    /// White-noise heating as a dict of strength F, kick_interval (None: the default) and
+    /// pairs; None without heating.
+    #[getter]
+    fn heating<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.inner
+            .heating
+            .map(|h| {
+                let d = PyDict::new(py);
+                d.set_item("strength", h.strength)?;
+                d.set_item("kick_interval", h.kick_interval)?;
+                d.set_item("pairs", h.pairs)?;
+                Ok(d)
+            })
+            .transpose()
+    }
+
+    /// Collapse protection as a dict of contact_time t_c, tc_model and resting_lift.
+    #[getter]
+    fn collapse<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = &self.inner.collapse;
+        let d = PyDict::new(py);
+        d.set_item("contact_time", c.contact_time)?;
+        d.set_item("tc_model", c.tc_model)?;
+        d.set_item("resting_lift", c.resting_lift)?;
+        Ok(d)
+    }
+
+    /// Per species-pair material overrides as ((a, b), material) in the scene's order.
+    #[getter]
+    fn pair_materials<'py>(&self, py: Python<'py>) -> PyResult<Vec<PairTuple<'py>>> {
+        self.inner
+            .pair_materials
+            .iter()
+            .map(|p| {
+                Ok((
+                    (p.species[0], p.species[1]),
+                    material_dict(py, &p.material)?,
+                ))
+            })
+            .collect()
+    }
+
+    /// Per species grain–wall material overrides as (a, material) in the scene's order.
+    #[getter]
+    fn wall_materials<'py>(&self, py: Python<'py>) -> PyResult<Vec<(u32, Bound<'py, PyDict>)>> {
+        self.inner
+            .wall_materials
+            .iter()
+            .map(|w| Ok((w.species, material_dict(py, &w.material)?)))
+            .collect()
+    }
+
+    /// The grain–grain material of species a with b (overrides included).
+    fn material<'py>(&self, py: Python<'py>, a: u32, b: u32) -> PyResult<Bound<'py, PyDict>> {
+        let count = self.inner.species.len();
+        species_index("a", a, count)?;
+        species_index("b", b, count)?;
+        material_dict(py, &self.inner.material(a, b))
+    }
+
+    /// The grain–wall material of species a (overrides included).
+    fn wall_material<'py>(&self, py: Python<'py>, a: u32) -> PyResult<Bound<'py, PyDict>> {
+        species_index("a", a, self.inner.species.len())?;
+        material_dict(py, &self.inner.wall_material(a))
     }
 
     /// Initial positions, (n, 3) float64, in σ.
@@ -408,6 +856,30 @@ impl PySimulation {
         self.inner.drive().map(|_| self.inner.plate())
     }
 
+    /// The drive now (it follows the schedule), as `Scene.drive`; None without a plate.
+    #[getter]
+    fn drive<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let gravity = self.inner.scene().gravity;
+        self.inner
+            .drive()
+            .map(|d| drive_dict(py, &d, gravity))
+            .transpose()
+    }
+
+    /// The grain–grain material of species a with b now.
+    fn material<'py>(&self, py: Python<'py>, a: u32, b: u32) -> PyResult<Bound<'py, PyDict>> {
+        let count = self.inner.scene().species.len();
+        species_index("a", a, count)?;
+        species_index("b", b, count)?;
+        material_dict(py, &self.inner.material(a, b))
+    }
+
+    /// The grain–wall material of species a now.
+    fn wall_material<'py>(&self, py: Python<'py>, a: u32) -> PyResult<Bound<'py, PyDict>> {
+        species_index("a", a, self.inner.scene().species.len())?;
+        material_dict(py, &self.inner.wall_material(a))
+    }
+
     #[getter]
     fn n(&self) -> usize {
         self.inner.n()
@@ -430,6 +902,8 @@ impl PySimulation {
             stale_events,
             protected_collisions,
             resting_lifts,
+            kicks,
+            schedule_changes,
         } = self.inner.counters();
         let d = PyDict::new(py);
         d.set_item("events", events)?;
@@ -440,6 +914,8 @@ impl PySimulation {
         d.set_item("stale_events", stale_events)?;
         d.set_item("protected_collisions", protected_collisions)?;
         d.set_item("resting_lifts", resting_lifts)?;
+        d.set_item("kicks", kicks)?;
+        d.set_item("schedule_changes", schedule_changes)?;
         Ok(d)
     }
 
@@ -448,10 +924,12 @@ impl PySimulation {
         let Diagnostics {
             largest_pair_overlap,
             largest_wall_overlap,
+            largest_plate_jump,
         } = self.inner.diagnostics();
         let d = PyDict::new(py);
         d.set_item("largest_pair_overlap", largest_pair_overlap)?;
         d.set_item("largest_wall_overlap", largest_wall_overlap)?;
+        d.set_item("largest_plate_jump", largest_plate_jump)?;
         Ok(d)
     }
 
@@ -529,10 +1007,56 @@ impl PySimulation {
     }
 }
 
+/// The seed's quasi-static ramp of Γ as schedule entries (cycle, phase, "gamma", Γ).
+#[pyfunction]
+fn gamma_ramp<'py>(
+    py: Python<'py>,
+    from_: f64,
+    to: f64,
+    step: f64,
+    every_cycles: u64,
+    back: bool,
+) -> PyResult<Vec<ChangeTuple<'py>>> {
+    presets::gamma_ramp(from_, to, step, every_cycles, back)
+        .map_err(core_error)?
+        .iter()
+        .map(|c| change_tuple(py, c))
+        .collect()
+}
+
+/// van Noije–Ernst Sonine coefficient a₂ of white-noise-heated inelastic hard spheres (d = 3).
+#[pyfunction]
+fn sonine_a2_heated(restitution: f64) -> f64 {
+    presets::sonine_a2_heated(restitution)
+}
+
+/// van Noije–Ernst Sonine coefficient a₂ of the homogeneous cooling state (d = 3).
+#[pyfunction]
+fn sonine_a2_cooling(restitution: f64) -> f64 {
+    presets::sonine_a2_cooling(restitution)
+}
+
+/// Carnahan–Starling contact value g(σ) at packing fraction φ.
+#[pyfunction]
+fn contact_value(packing_fraction: f64) -> f64 {
+    presets::contact_value(packing_fraction)
+}
+
+/// Enskog collision frequency per grain of reference grains at φ and temperature T.
+#[pyfunction]
+fn enskog_collision_frequency(packing_fraction: f64, temperature: f64) -> f64 {
+    presets::enskog_collision_frequency(packing_fraction, temperature)
+}
+
 #[pymodule]
 fn _granular(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyScene>()?;
     m.add_class::<PySimulation>()?;
+    m.add_function(wrap_pyfunction!(gamma_ramp, m)?)?;
+    m.add_function(wrap_pyfunction!(sonine_a2_heated, m)?)?;
+    m.add_function(wrap_pyfunction!(sonine_a2_cooling, m)?)?;
+    m.add_function(wrap_pyfunction!(contact_value, m)?)?;
+    m.add_function(wrap_pyfunction!(enskog_collision_frequency, m)?)?;
     m.add("SceneError", m.py().get_type::<SceneError>())?;
     m.add("RunError", m.py().get_type::<RunError>())?;
     Ok(())
