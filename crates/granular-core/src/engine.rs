@@ -1009,9 +1009,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
         }
 
-        // The lid, from the top row of cells.
+        // A shaking lid, for grains whose cell reaches above the lid's lowest reach (it sweeps
+        // through several rows); a fixed lid, from the top row of cells.
         if let (Some(lid), true, Some(motion)) = (sim.lid, sim.lid_shakes, sim.plate) {
-            if k[2] + 1 == grid.axes[2].count {
+            if grid.axes[2].upper(k[2]) + r >= lid - motion.drive.max_height() {
                 if let Some(t) =
                     motion.first_lid_contact(sim.gravity, now, p.z + r, v.z, lid, best.time)
                 {

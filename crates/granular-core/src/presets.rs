@@ -481,8 +481,19 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
     };
     let one_unit_species = species.len() == 1 && species[0] == Species::unit();
     let (grain_species, positions, top) = if one_unit_species {
-        let (positions, layers) = layer_lattice(n, size[0], size[1], &inside, &mut rng)?;
-        (vec![0; n], positions, LATTICE_SPACING * layers as f64)
+        let (mut positions, layers) = layer_lattice(n, size[0], size[1], &inside, &mut rng)?;
+        // A phase-shifted subharmonic starts the plate above its rest height.
+        let lift = drive.motion().height(0.0).max(0.0);
+        if lift > 0.0 {
+            for q in &mut positions {
+                q[2] += lift;
+            }
+        }
+        (
+            vec![0; n],
+            positions,
+            LATTICE_SPACING * layers as f64 + lift,
+        )
     } else {
         let counts = split(n, &composition);
         mixed_layer(
