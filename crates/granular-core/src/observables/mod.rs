@@ -1,0 +1,243 @@
+//! Observables computed from a snapshot: fields by height ([`slab`]) and fields on a
+//! horizontal grid ([`horizontal`]).
+//!
+//! Every analysis reads a [`Frame`], a borrowed view of one configuration, so it depends on
+//! nothing but the numbers. Each is an accumulator: `add` frames one at a time (samples, drive
+//! cycles) and read the averages at the end. Work over grains is split into chunks whose size
+//! depends only on the input, which rayon runs in parallel and whose partial sums are merged in
+//! chunk order, so every result is bit-identical whatever the number of threads.
+//!
+//! Units: σ = 1, m = 1, g = 1; temperatures are energies (m·velocity²).
+
+use std::ops::Range;
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::snapshot::Snapshot;
+
+pub mod horizontal;
+pub mod slab;
+
+pub use horizontal::{GridCell, GridSpec, HorizontalFields};
+pub use slab::{SlabBin, SlabFields, SlabSpec};
+
+/// K = 4I/(mσ²) assumed when a frame gives no inertia factors: a uniform sphere.
+pub const UNIFORM_SPHERE_INERTIA_FACTOR: f64 = 0.4;
+
+/// Most bins (or grid cells) one accumulator may hold, so that a tiny bin width is refused
+/// rather than exhausting memory.
+pub const MAX_BINS: usize = 10_000_000;
+
+/// Fewest items per parallel work unit. Chunk lengths depend only on the input sizes, never on
+/// the thread count, so that sums do not either.
+const CHUNK: usize = 4096;
+
+/// One configuration, borrowed: n grains with flat row-major (n, 3) vectors.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    /// Box lengths; horizontal area A = Lx·Ly.
+    pub box_size: [f64; 3],
+    /// Which axes are periodic (positions on them are taken modulo the box length).
+    pub periodic: [bool; 3],
+    pub positions: &'a [f64],
+    pub velocities: &'a [f64],
+    /// None in a smooth scene.
+    pub angular_velocities: Option<&'a [f64]>,
+    pub diameters: &'a [f64],
+    pub masses: &'a [f64],
+    /// K = 4I/(mσ²) per grain; None means uniform spheres (K = 2/5).
+    pub inertia_factors: Option<&'a [f64]>,
+    /// Drive phase in [0, 1) (0 without a plate).
+    pub phase: f64,
+    /// Plate position, the origin of heights measured [`Height::AbovePlate`].
+    pub plate_height: f64,
+}
+
+impl<'a> Frame<'a> {
+    /// A view of a snapshot. A snapshot carries no inertia factors: grains are taken as uniform
+    /// spheres; set `inertia_factors` to override.
+    pub fn of(s: &'a Snapshot, periodic: [bool; 3]) -> Self {
+        Frame {
+            box_size: s.box_size,
+            periodic,
+            positions: &s.positions,
+            velocities: &s.velocities,
+            angular_velocities: s.angular_velocities.as_deref(),
+            diameters: &s.diameters,
+            masses: &s.masses,
+            inertia_factors: None,
+            phase: s.phase,
+            plate_height: s.plate_height,
+        }
+    }
+
+    /// Number of grains (the length of `diameters`).
+    pub fn n(&self) -> usize {
+        self.diameters.len()
+    }
+
+    /// Checks that every array has one entry (or row of 3) per grain and that the box lengths
+    /// are positive.
+    pub fn check(&self) -> Result<()> {
+        let n = self.n();
+        let rows = |field: &str, len: usize| -> Result<()> {
+            if len != 3 * n {
+                return Err(Error::invalid(
+                    format!("{field} (length)"),
+                    len,
+                    format!("must be 3 × the number of diameters = {}", 3 * n),
+                ));
+            }
+            Ok(())
+        };
+        rows("positions", self.positions.len())?;
+        rows("velocities", self.velocities.len())?;
+        if let Some(w) = self.angular_velocities {
+            rows("angular_velocities", w.len())?;
+        }
+        let ones = |field: &str, len: usize| -> Result<()> {
+            if len != n {
+                return Err(Error::invalid(
+                    format!("{field} (length)"),
+                    len,
+                    format!("must be the number of diameters = {n}"),
+                ));
+            }
+            Ok(())
+        };
+        ones("masses", self.masses.len())?;
+        if let Some(k) = self.inertia_factors {
+            ones("inertia_factors", k.len())?;
+        }
+        for (k, &l) in self.box_size.iter().enumerate() {
+            crate::error::check_positive(&format!("box_size[{k}]"), l)?;
+        }
+        Ok(())
+    }
+
+    /// Position of grain i, wrapped into [0, L) on periodic axes.
+    pub fn position(&self, i: usize) -> DVec3 {
+        let mut p = row(self.positions, i);
+        for a in 0..3 {
+            if self.periodic[a] {
+                p[a] = p[a].rem_euclid(self.box_size[a]);
+            }
+        }
+        p
+    }
+
+    pub fn velocity(&self, i: usize) -> DVec3 {
+        row(self.velocities, i)
+    }
+
+    /// Angular velocity of grain i; None in a smooth scene.
+    pub fn angular_velocity(&self, i: usize) -> Option<DVec3> {
+        self.angular_velocities.map(|w| row(w, i))
+    }
+
+    /// Moment of inertia I = K m σ² / 4 of grain i.
+    pub fn inertia(&self, i: usize) -> f64 {
+        let k = self
+            .inertia_factors
+            .map_or(UNIFORM_SPHERE_INERTIA_FACTOR, |k| k[i]);
+        0.25 * k * self.masses[i] * self.diameters[i] * self.diameters[i]
+    }
+
+    /// Height of grain i on the given scale.
+    pub fn height(&self, i: usize, height: Height) -> f64 {
+        self.position(i).z - height.origin(self)
+    }
+
+    /// Horizontal area A = Lx·Ly.
+    pub fn area(&self) -> f64 {
+        self.box_size[0] * self.box_size[1]
+    }
+}
+
+/// The scale heights are measured on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Height {
+    /// z as stored.
+    Absolute,
+    /// z − plate height of the frame (follows the plate through the drive cycle).
+    AbovePlate,
+}
+
+impl Height {
+    /// The z this scale counts from in a frame.
+    pub fn origin(self, frame: &Frame) -> f64 {
+        match self {
+            Height::Absolute => 0.0,
+            Height::AbovePlate => frame.plate_height,
+        }
+    }
+}
+
+fn row(flat: &[f64], i: usize) -> DVec3 {
+    DVec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2])
+}
+
+/// Runs `f` on consecutive ranges of `0..n`, in parallel, and returns the results in range
+/// order. Each range holds at least [`CHUNK`] items and at least `partial` (the length of the
+/// partial sums one range returns), so the partials never take much more memory than the input.
+pub(crate) fn map_chunks<T: Send>(
+    n: usize,
+    partial: usize,
+    f: impl Fn(Range<usize>) -> T + Sync,
+) -> Vec<T> {
+    let len = CHUNK.max(partial);
+    (0..n.div_ceil(len))
+        .into_par_iter()
+        .map(|c| f(c * len..((c + 1) * len).min(n)))
+        .collect()
+}
+
+/// Adds `b` into `a` element by element.
+pub(crate) fn add_into(a: &mut [f64], b: &[f64]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
+}
+
+/// Number of bins of width `width` that cover `[lo, hi)` (a ratio within 10⁻⁹ of an integer
+/// counts as that integer), refusing absurd counts by `field`.
+pub(crate) fn bin_count(field: &str, width: f64, lo: f64, hi: f64) -> Result<usize> {
+    let count = ((hi - lo) / width - 1e-9).ceil();
+    if count.is_nan() || count > MAX_BINS as f64 {
+        return Err(Error::invalid(
+            field,
+            width,
+            format!("gives {count} bins, more than the {MAX_BINS} allowed"),
+        ));
+    }
+    Ok((count as usize).max(1))
+}
+
+/// Checks that a bin or grid count is at least 1 and at most [`MAX_BINS`].
+pub(crate) fn check_count(field: &str, count: usize) -> Result<()> {
+    if count == 0 || count > MAX_BINS {
+        return Err(Error::invalid(
+            field,
+            count,
+            format!("must be an integer in [1, {MAX_BINS}]"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that `lo < hi`, both finite, naming `field` (the upper end) in the error.
+pub(crate) fn check_interval(field: &str, lo_name: &str, lo: f64, hi: f64) -> Result<()> {
+    if !lo.is_finite() {
+        return Err(Error::invalid(lo_name, lo, "must be a finite number"));
+    }
+    if !hi.is_finite() || hi <= lo {
+        return Err(Error::invalid(
+            field,
+            hi,
+            format!("must be a finite number greater than {lo_name} = {lo}"),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,562 @@
+//! Observables against answers known independently: exact volumes and hand-computed means
+//! and temperatures of hand-placed grains.
+
+use std::f64::consts::PI;
+
+use granular_core::observables::{
+    Frame, GridSpec, Height, HorizontalFields, SlabBin, SlabFields, SlabSpec,
+};
+use granular_core::rng::Rng;
+use granular_core::{presets, Error, Simulation, Snapshot};
+
+/// Owned grain arrays that lend a [`Frame`].
+#[derive(Default, Clone)]
+struct Grains {
+    positions: Vec<f64>,
+    velocities: Vec<f64>,
+    angular_velocities: Option<Vec<f64>>,
+    diameters: Vec<f64>,
+    masses: Vec<f64>,
+    inertia_factors: Option<Vec<f64>>,
+}
+
+impl Grains {
+    fn push(&mut self, p: [f64; 3], v: [f64; 3], d: f64, m: f64) {
+        self.positions.extend(p);
+        self.velocities.extend(v);
+        self.diameters.push(d);
+        self.masses.push(m);
+    }
+
+    fn frame(&self, box_size: [f64; 3], periodic: [bool; 3]) -> Frame<'_> {
+        Frame {
+            box_size,
+            periodic,
+            positions: &self.positions,
+            velocities: &self.velocities,
+            angular_velocities: self.angular_velocities.as_deref(),
+            diameters: &self.diameters,
+            masses: &self.masses,
+            inertia_factors: self.inertia_factors.as_deref(),
+            phase: 0.0,
+            plate_height: 0.0,
+        }
+    }
+}
+
+/// Equal within `tol` relative to b, or absolute when |b| < 1.
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * b.abs().max(1.0)
+}
+
+fn assert_invalid<T: std::fmt::Debug>(result: Result<T, Error>, field: &str, value: &str) {
+    match result.expect_err("bad input was accepted") {
+        Error::InvalidParameter {
+            field: f, value: v, ..
+        } => {
+            assert_eq!((f.as_str(), v.as_str()), (field, value));
+        }
+        other => panic!("not an invalid parameter: {other}"),
+    }
+}
+
+/// Asserts that `f` gives the same result on 1, 2 and 3 threads.
+fn same_for_any_thread_count<T: PartialEq + Send>(f: impl Fn() -> T + Sync) {
+    let on = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(&f)
+    };
+    let one = on(1);
+    for threads in [2, 3] {
+        assert!(on(threads) == one, "{threads} threads differ from one");
+    }
+}
+
+/// n uniformly random points in a periodic cube of side l, with unit normal velocities.
+fn ideal_gas(rng: &mut Rng, n: usize, l: f64) -> Grains {
+    let mut g = Grains::default();
+    for _ in 0..n {
+        let p = [l * rng.uniform(), l * rng.uniform(), l * rng.uniform()];
+        let v = [rng.normal(), rng.normal(), rng.normal()];
+        g.push(p, v, 1.0, 1.0);
+    }
+    g
+}
+
+/// 30 000 grains of an ideal gas with spins in a periodic cube of side 30: many chunks.
+fn large_gas() -> Grains {
+    let mut rng = Rng::new(3);
+    let mut g = ideal_gas(&mut rng, 30_000, 30.0);
+    g.angular_velocities = Some((0..90_000).map(|_| rng.normal()).collect());
+    g
+}
+
+/// Two frames of 50 random grains of diameter 0.8 in a box of side 4.
+fn two_frames() -> (Grains, Grains) {
+    let mut rng = Rng::new(5);
+    let mut make = || {
+        let mut g = Grains::default();
+        for _ in 0..50 {
+            let p = [
+                4.0 * rng.uniform(),
+                4.0 * rng.uniform(),
+                4.0 * rng.uniform(),
+            ];
+            g.push(p, [rng.normal(), rng.normal(), rng.normal()], 0.8, 1.0);
+        }
+        g
+    };
+    (make(), make())
+}
+
+// Fields by height.
+
+/// Random sequential addition of non-overlapping spheres of diameters 1 and 1.4 (alternating)
+/// with centres in [0, l)² × [r, h − r], periodic horizontally.
+fn packing(rng: &mut Rng, n: usize, l: f64, h: f64) -> Grains {
+    let mut g = Grains::default();
+    let mut placed: Vec<([f64; 3], f64)> = Vec::new();
+    while placed.len() < n {
+        let d = if placed.len() % 2 == 0 { 1.0 } else { 1.4 };
+        let p = [
+            l * rng.uniform(),
+            l * rng.uniform(),
+            0.5 * d + (h - d) * rng.uniform(),
+        ];
+        let free = placed.iter().all(|(q, e)| {
+            let mut r2 = 0.0;
+            for a in 0..3 {
+                let mut x = p[a] - q[a];
+                if a < 2 {
+                    x -= l * (x / l).round();
+                }
+                r2 += x * x;
+            }
+            r2 >= (0.5 * (d + e)).powi(2)
+        });
+        if free {
+            placed.push((p, d));
+            g.push(p, [0.0; 3], d, d * d * d);
+        }
+    }
+    g
+}
+
+#[test]
+fn volume_fraction_integrates_to_the_grain_volume_for_any_dz() {
+    let mut rng = Rng::new(11);
+    let (l, h) = (8.0, 6.0);
+    let g = packing(&mut rng, 100, l, h);
+    let total: f64 = g.diameters.iter().map(|d| PI * d * d * d / 6.0).sum();
+    let frame = g.frame([l, l, h], [true, true, false]);
+    for dz in [0.013, 0.1, 0.37, 1.0, 1.4, 2.5, 6.0, 10.0] {
+        let mut s = SlabFields::new(SlabSpec::heights(0.0, h, dz)).unwrap();
+        s.add(&frame).unwrap();
+        let sum: f64 = s
+            .bins()
+            .iter()
+            .map(|b| b.volume_fraction * l * l * dz)
+            .sum();
+        println!("dz = {dz}: Σ ν A dz = {sum:.15}, grain volume {total:.15}");
+        assert!(close(sum, total, 1e-12), "dz = {dz}: {sum} vs {total}");
+        let grains: f64 = s.bins().iter().map(|b| b.number).sum();
+        assert_eq!(grains, 100.0);
+    }
+}
+
+#[test]
+fn a_snapshot_of_a_run_is_read_whole() {
+    let mut sim = Simulation::new(presets::elastic_gas(500, 0.3, 1).unwrap()).unwrap();
+    sim.advance(0.5, u64::MAX).unwrap();
+    let snapshot = Snapshot::of(&sim);
+    let frame = Frame::of(&snapshot, [true; 3]);
+    let [lx, ly, lz] = snapshot.box_size;
+    let dz = 0.7;
+    let mut s = SlabFields::new(SlabSpec::heights(-1.0, lz + 1.0, dz)).unwrap();
+    s.add(&frame).unwrap();
+    let volume: f64 = s
+        .bins()
+        .iter()
+        .map(|b| b.volume_fraction * lx * ly * dz)
+        .sum();
+    let number: f64 = s.bins().iter().map(|b| b.number).sum();
+    println!(
+        "volume {volume:.12} (500 π/6 = {:.12}), grains {number}",
+        500.0 * PI / 6.0
+    );
+    assert!(close(volume, 500.0 * PI / 6.0, 1e-12));
+    assert_eq!(number, 500.0);
+}
+
+/// ∫ π (r² − (z − c)²) dz from a to b, both within the sphere.
+fn disc_integral(c: f64, r: f64, a: f64, b: f64) -> f64 {
+    PI * (r * r * (b - a) - ((b - c).powi(3) - (a - c).powi(3)) / 3.0)
+}
+
+#[test]
+fn a_sphere_across_slab_boundaries_gives_the_cap_volumes() {
+    let mut g = Grains::default();
+    g.push([1.0, 1.0, 2.3], [0.0; 3], 1.0, 1.0);
+    let area = 16.0;
+    let frame = g.frame([4.0, 4.0, 5.0], [true, true, false]);
+    let mut s = SlabFields::new(SlabSpec::heights(0.0, 5.0, 1.0)).unwrap();
+    s.add(&frame).unwrap();
+    // The plane z = 2 cuts a cap of height 0.2 off the bottom: π·0.2²·(1.5 − 0.2)/3.
+    let cap = PI * 0.04 * 1.3 / 3.0;
+    let nu: Vec<f64> = s.bins().iter().map(|b| b.volume_fraction).collect();
+    println!("ν by unit slab: {nu:?}");
+    assert!(close(nu[1] * area, cap, 1e-14));
+    assert!(close(nu[2] * area, PI / 6.0 - cap, 1e-14));
+    assert_eq!([nu[0], nu[3], nu[4]], [0.0; 3]);
+    assert_eq!(s.bin(2, 0).number, 1.0);
+
+    // Five slabs of 0.25 cut a sphere of radius 0.5 centred at 1.1.
+    let mut g = Grains::default();
+    g.push([1.0, 1.0, 1.1], [0.0; 3], 1.0, 1.0);
+    let frame = g.frame([4.0, 4.0, 5.0], [true, true, false]);
+    let mut s = SlabFields::new(SlabSpec::heights(0.0, 2.0, 0.25)).unwrap();
+    s.add(&frame).unwrap();
+    let planes = [0.6, 0.75, 1.0, 1.25, 1.5, 1.6];
+    for k in 0..5 {
+        let exact = disc_integral(1.1, 0.5, planes[k], planes[k + 1]);
+        let got = s.bin(k + 2, 0).volume_fraction * area * 0.25;
+        println!("slab {k}: {got:.15} exact {exact:.15}");
+        assert!(close(got, exact, 1e-13), "slab {k}: {got} vs {exact}");
+    }
+}
+
+/// Three grains in [0, 1), one in [1, 2), none in [2, 3).
+fn hand_placed() -> Grains {
+    let mut g = Grains::default();
+    g.push([0.5, 0.5, 0.3], [1.0, 0.0, 0.0], 1.0, 1.0);
+    g.push([2.5, 0.5, 0.6], [-1.0, 2.0, 1.0], 1.2, 2.0);
+    g.push([1.5, 1.5, 0.9], [3.0, -2.0, 3.0], 1.0, 1.0);
+    g.push([3.5, 1.5, 1.5], [5.0, 5.0, 5.0], 1.0, 1.0);
+    g.angular_velocities = Some(vec![
+        0.0, 0.0, 2.0, //
+        1.0, 0.0, 0.0, //
+        0.0, 0.0, 0.0, //
+        0.0, 3.0, 0.0,
+    ]);
+    g
+}
+
+#[test]
+fn hand_placed_grains_give_the_exact_slab_means_and_temperatures() {
+    let mut g = hand_placed();
+    g.inertia_factors = Some(vec![0.4, 0.5, 0.4, 0.4]);
+    let frame = g.frame([4.0, 2.0, 3.0], [true, true, false]);
+    let mut s = SlabFields::new(SlabSpec::heights(0.0, 3.0, 1.0)).unwrap();
+    s.add(&frame).unwrap();
+    let b = s.bin(0, 0);
+    println!("{b:?}");
+    // M = 4, P = (2, 2, 5): u = (0.5, 0.5, 1.25); c = (0.5, −0.5, −1.25), (−1.5, 1.5, −0.25),
+    // (2.5, −2.5, 1.75); Σ m c_x² = Σ m c_y² = 11, Σ m c_z² = 4.75.
+    assert_eq!(b.number, 3.0);
+    assert_eq!(b.grain_samples, 3);
+    assert_eq!(b.velocity, [0.5, 0.5, 1.25]);
+    assert!(close(b.temperature, 26.75 / 9.0, 1e-15));
+    assert!(close(b.temperature_horizontal, 22.0 / 6.0, 1e-15));
+    assert!(close(b.temperature_vertical, 4.75 / 3.0, 1e-15));
+    // I = K m σ²/4 = 0.1, 0.36, 0.1: Σ I ω² = 0.4 + 0.36.
+    assert!(close(b.temperature_rotational, 0.76 / 9.0, 1e-15));
+
+    let b = s.bin(1, 0);
+    assert_eq!(b.velocity, [5.0; 3]);
+    assert_eq!(b.temperature, 0.0);
+    assert!(close(b.temperature_rotational, 0.1 * 9.0 / 3.0, 1e-15));
+
+    let b = s.bin(2, 0);
+    assert_eq!((b.number, b.volume_fraction), (0.0, 0.0));
+    assert!(b.velocity.iter().all(|v| v.is_nan()));
+    assert!(b.temperature.is_nan() && b.temperature_rotational.is_nan());
+
+    // Uniform spheres when no inertia factors are given: I₂ = 0.4·2·1.44/4 = 0.288.
+    g.inertia_factors = None;
+    let mut s = SlabFields::new(SlabSpec::heights(0.0, 3.0, 1.0)).unwrap();
+    s.add(&g.frame([4.0, 2.0, 3.0], [true, true, false]))
+        .unwrap();
+    assert!(close(
+        s.bin(0, 0).temperature_rotational,
+        0.688 / 9.0,
+        1e-15
+    ));
+
+    // A smooth frame has no rotational temperature.
+    g.angular_velocities = None;
+    let mut s = SlabFields::new(SlabSpec::heights(0.0, 3.0, 1.0)).unwrap();
+    s.add(&g.frame([4.0, 2.0, 3.0], [true, true, false]))
+        .unwrap();
+    assert!(s.bin(0, 0).temperature_rotational.is_nan());
+    assert!(close(s.bin(0, 0).temperature, 26.75 / 9.0, 1e-15));
+}
+
+#[test]
+fn frames_land_in_their_phase_bin() {
+    let spec = SlabSpec {
+        n_phase: 4,
+        ..SlabSpec::heights(0.0, 4.0, 1.0)
+    };
+    let mut s = SlabFields::new(spec).unwrap();
+    // (phase, height): the height marks which frame went where.
+    let frames = [(0.1, 0.5), (0.3, 1.5), (0.6, 2.5), (0.95, 3.5), (0.35, 1.5)];
+    for (phase, z) in frames {
+        let mut g = Grains::default();
+        g.push([1.0, 1.0, z], [phase, 0.0, 0.0], 0.2, 1.0);
+        let mut f = g.frame([2.0, 2.0, 4.0], [true, true, false]);
+        f.phase = phase;
+        s.add(&f).unwrap();
+    }
+    assert_eq!(
+        (0..4).map(|k| s.frames(k)).collect::<Vec<_>>(),
+        [1, 2, 1, 1]
+    );
+    for (ip, iz) in [(0, 0), (1, 1), (2, 2), (3, 3)] {
+        for jz in 0..4 {
+            let expected = if jz == iz { 1.0 } else { 0.0 };
+            assert_eq!(s.bin(jz, ip).number, expected, "phase {ip}, z {jz}");
+        }
+    }
+    assert!(close(s.bin(1, 1).velocity[0], 0.325, 1e-15));
+    assert_eq!((s.bin(0, 1).phase_lo, s.bin(0, 1).phase_hi), (0.25, 0.5));
+
+    // Heights above the plate follow it.
+    let mut g = Grains::default();
+    g.push([1.0, 1.0, 3.2], [0.0; 3], 0.2, 1.0);
+    let mut f = g.frame([2.0, 2.0, 4.0], [true, true, false]);
+    f.plate_height = 1.0;
+    let mut s = SlabFields::new(SlabSpec {
+        height: Height::AbovePlate,
+        ..SlabSpec::heights(0.0, 4.0, 1.0)
+    })
+    .unwrap();
+    s.add(&f).unwrap();
+    assert_eq!(s.bin(2, 0).number, 1.0);
+}
+
+#[test]
+fn two_frames_accumulate_to_their_average() {
+    // ν and number average over the frames; velocities pool over the grain samples.
+    let (a, b) = two_frames();
+    let (size, periodic) = ([4.0; 3], [true, true, false]);
+    let spec = SlabSpec::heights(-1.0, 5.0, 0.5);
+    let one = |g: &Grains| {
+        let mut s = SlabFields::new(spec).unwrap();
+        s.add(&g.frame(size, periodic)).unwrap();
+        s
+    };
+    let (sa, sb) = (one(&a), one(&b));
+    let mut both = SlabFields::new(spec).unwrap();
+    both.add(&a.frame(size, periodic)).unwrap();
+    both.add(&b.frame(size, periodic)).unwrap();
+    for iz in 0..both.n_z() {
+        let (x, y, z) = (sa.bin(iz, 0), sb.bin(iz, 0), both.bin(iz, 0));
+        assert_eq!(z.samples, 2);
+        assert!(close(
+            z.volume_fraction,
+            0.5 * (x.volume_fraction + y.volume_fraction),
+            1e-15
+        ));
+        assert_eq!(z.number, 0.5 * (x.number + y.number));
+        assert_eq!(z.grain_samples, x.grain_samples + y.grain_samples);
+        if z.grain_samples > 0 {
+            // Unit masses: the pooled mean is the count-weighted mean of the two.
+            let part = |b: &SlabBin| {
+                if b.grain_samples > 0 {
+                    b.velocity[0] * b.grain_samples as f64
+                } else {
+                    0.0
+                }
+            };
+            let pooled = (part(&x) + part(&y)) / z.grain_samples as f64;
+            assert!(close(z.velocity[0], pooled, 1e-13));
+        }
+    }
+}
+
+#[test]
+fn slab_fields_do_not_depend_on_the_thread_count() {
+    let g = large_gas();
+    same_for_any_thread_count(|| {
+        let mut s = SlabFields::new(SlabSpec::heights(0.0, 30.0, 0.3)).unwrap();
+        s.add(&g.frame([30.0; 3], [true; 3])).unwrap();
+        s
+    });
+}
+
+#[test]
+fn bad_slab_input_is_refused_by_name_and_value() {
+    let heights = SlabSpec::heights(0.0, 1.0, 0.1);
+    for (dz, text) in [(0.0, "0"), (-0.5, "-0.5"), (f64::NAN, "NaN")] {
+        assert_invalid(SlabFields::new(SlabSpec { dz, ..heights }), "dz", text);
+    }
+    assert_invalid(
+        SlabFields::new(SlabSpec {
+            dz: 1e-12,
+            ..heights
+        }),
+        "dz",
+        "0.000000000001",
+    );
+    for z_max in [1.0f64, 0.0, -2.0, f64::NAN] {
+        let spec = SlabSpec {
+            z_min: 1.0,
+            z_max,
+            ..heights
+        };
+        assert_invalid(SlabFields::new(spec), "z_max", &z_max.to_string());
+    }
+    assert_invalid(
+        SlabFields::new(SlabSpec {
+            n_phase: 0,
+            ..heights
+        }),
+        "n_phase",
+        "0",
+    );
+
+    // A frame whose arrays disagree, a bad box, a bad phase.
+    let mut g = Grains::default();
+    g.push([1.0, 1.0, 1.0], [0.0; 3], 1.0, 1.0);
+    let mut short = g.clone();
+    short.velocities.pop();
+    let mut s = SlabFields::new(heights).unwrap();
+    assert_invalid(
+        s.add(&short.frame([1.0; 3], [false; 3])),
+        "velocities (length)",
+        "2",
+    );
+    assert_invalid(
+        s.add(&g.frame([1.0, 0.0, 1.0], [false; 3])),
+        "box_size[1]",
+        "0",
+    );
+    let mut f = g.frame([1.0; 3], [false; 3]);
+    f.phase = f64::INFINITY;
+    assert_invalid(s.add(&f), "phase", "inf");
+}
+
+// Fields on a horizontal grid.
+
+#[test]
+fn hand_placed_grains_give_the_exact_grid_fields() {
+    // Cell x ∈ [0, 2): heights 1, 3, 2; cell [2, 4): height 0.7.
+    let mut first = Grains::default();
+    first.push([0.5, 0.5, 1.0], [1.0, 0.0, -1.0], 1.0, 1.0);
+    first.push([1.5, 0.5, 3.0], [0.0, 2.0, 0.5], 1.0, 2.0);
+    first.push([1.0, 0.5, 2.0], [-3.0, 1.0, 0.0], 1.0, 1.0);
+    first.push([3.0, 0.5, 0.7], [4.0, 0.0, 2.0], 1.0, 1.0);
+    let size = [4.0, 1.0, 5.0];
+    let spec = GridSpec {
+        height: Height::Absolute,
+        nx: 2,
+        ny: 1,
+        quantile: 0.0,
+    };
+    let mut h = HorizontalFields::new(spec).unwrap();
+    h.add(&first.frame(size, [true, true, false])).unwrap();
+    let c = h.cell(0, 0);
+    println!("{c:?}");
+    assert_eq!((c.x_lo, c.x_hi, c.y_lo, c.y_hi), (0.0, 2.0, 0.0, 1.0));
+    assert_eq!(
+        (c.number, c.mean_height, c.bottom, c.top),
+        (3.0, 2.0, 1.0, 3.0)
+    );
+    assert_eq!(c.momentum, [-2.0, 5.0, 0.0]);
+    let c = h.cell(1, 0);
+    assert_eq!(
+        (c.number, c.mean_height, c.bottom, c.top),
+        (1.0, 0.7, 0.7, 0.7)
+    );
+    assert_eq!(c.momentum, [4.0, 0.0, 2.0]);
+
+    // Quartiles of 1, 2, 3 interpolate halfway between the order statistics.
+    let mut q = HorizontalFields::new(GridSpec {
+        quantile: 0.25,
+        ..spec
+    })
+    .unwrap();
+    q.add(&first.frame(size, [true, true, false])).unwrap();
+    assert_eq!((q.cell(0, 0).bottom, q.cell(0, 0).top), (1.5, 2.5));
+
+    // A second frame with the right cell empty and the left one holding one grain at 4.
+    let mut second = Grains::default();
+    second.push([0.2, 0.5, 4.0], [0.0, 0.0, 6.0], 1.0, 1.0);
+    h.add(&second.frame(size, [true, true, false])).unwrap();
+    let c = h.cell(0, 0);
+    assert_eq!((c.samples, c.occupied), (2, 2));
+    assert_eq!(c.number, 2.0);
+    assert_eq!(c.mean_height, 10.0 / 4.0);
+    assert_eq!((c.bottom, c.top), ((1.0 + 4.0) / 2.0, (3.0 + 4.0) / 2.0));
+    assert_eq!(c.momentum, [-1.0, 2.5, 3.0]);
+    let c = h.cell(1, 0);
+    assert_eq!((c.occupied, c.number, c.bottom, c.top), (1, 0.5, 0.7, 0.7));
+    assert_eq!(c.momentum, [2.0, 0.0, 1.0]);
+
+    // Two rows: y picks the row; heights above the plate follow it.
+    let mut rows = Grains::default();
+    rows.push([1.0, 0.2, 1.5], [0.0; 3], 1.0, 1.0);
+    rows.push([1.0, 1.8, 2.5], [0.0; 3], 1.0, 1.0);
+    let mut f = rows.frame([2.0, 2.0, 5.0], [true, true, false]);
+    f.plate_height = 0.5;
+    let mut h = HorizontalFields::new(GridSpec {
+        height: Height::AbovePlate,
+        nx: 1,
+        ny: 2,
+        quantile: 0.0,
+    })
+    .unwrap();
+    h.add(&f).unwrap();
+    assert_eq!(h.cell(0, 0).mean_height, 1.0);
+    assert_eq!(h.cell(0, 1).mean_height, 2.0);
+    assert_eq!(h.cells()[1], h.cell(0, 1));
+}
+
+#[test]
+fn grid_fields_do_not_depend_on_the_thread_count() {
+    let g = large_gas();
+    same_for_any_thread_count(|| {
+        let mut h = HorizontalFields::new(GridSpec {
+            height: Height::Absolute,
+            nx: 7,
+            ny: 5,
+            quantile: 0.1,
+        })
+        .unwrap();
+        h.add(&g.frame([30.0; 3], [true; 3])).unwrap();
+        h
+    });
+}
+
+#[test]
+fn bad_grid_input_is_refused_by_name_and_value() {
+    let grid = GridSpec {
+        height: Height::Absolute,
+        nx: 3,
+        ny: 1,
+        quantile: 0.0,
+    };
+    assert_invalid(HorizontalFields::new(GridSpec { nx: 0, ..grid }), "nx", "0");
+    assert_invalid(HorizontalFields::new(GridSpec { ny: 0, ..grid }), "ny", "0");
+    assert_invalid(
+        HorizontalFields::new(GridSpec {
+            quantile: 0.7,
+            ..grid
+        }),
+        "quantile",
+        "0.7",
+    );
+    // A later frame of another box.
+    let mut g = Grains::default();
+    g.push([1.0, 1.0, 1.0], [0.0; 3], 1.0, 1.0);
+    let mut h = HorizontalFields::new(grid).unwrap();
+    h.add(&g.frame([2.0; 3], [true; 3])).unwrap();
+    assert_invalid(
+        h.add(&g.frame([3.0, 2.0, 2.0], [true; 3])),
+        "box_size[0]",
+        "3",
+    );
+}
