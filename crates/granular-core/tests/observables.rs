@@ -1,10 +1,11 @@
 //! Observables against answers known independently: exact volumes and hand-computed means
-//! and temperatures of hand-placed grains.
+//! and temperatures of hand-placed grains, and the Maxwellian within its statistical errors.
 
 use std::f64::consts::PI;
 
 use granular_core::observables::{
-    Frame, GridSpec, Height, HorizontalFields, SlabBin, SlabFields, SlabSpec,
+    Component, Frame, GridSpec, Height, HorizontalFields, Reference, SlabBin, SlabFields, SlabSpec,
+    VelocityHistogram, VelocityHistogramSpec,
 };
 use granular_core::rng::Rng;
 use granular_core::{presets, Error, Simulation, Snapshot};
@@ -559,4 +560,361 @@ fn bad_grid_input_is_refused_by_name_and_value() {
         "box_size[0]",
         "3",
     );
+}
+
+// Scaled velocity histograms.
+
+/// Equal within `tol` relative to b.
+fn relative(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * b.abs()
+}
+
+/// Standard normal distribution function, by Simpson's rule on the density (error < 10⁻¹³).
+fn normal_cdf(w: f64) -> f64 {
+    if w.is_infinite() {
+        return if w > 0.0 { 1.0 } else { 0.0 };
+    }
+    let panels = 4000;
+    let h = w.abs() / panels as f64;
+    let phi = |x: f64| (-0.5 * x * x).exp() / (2.0 * PI).sqrt();
+    let mut s = phi(0.0) + phi(w.abs());
+    for k in 1..panels {
+        s += if k % 2 == 1 { 4.0 } else { 2.0 } * phi(k as f64 * h);
+    }
+    0.5 + w.signum() * s * h / 3.0
+}
+
+fn rayleigh_cdf(w: f64) -> f64 {
+    if w <= 0.0 {
+        0.0
+    } else {
+        1.0 - (-0.5 * w * w).exp()
+    }
+}
+
+/// Counts (bins, then below and above) against a distribution function, over the bins with an
+/// expected count of at least 5: the largest deviation in multinomial standard deviations, the
+/// chi-square and its degrees of freedom.
+fn compare(h: &VelocityHistogram, cdf: impl Fn(f64) -> f64) -> (f64, f64, usize) {
+    let e = h.edges();
+    let n = h.total() as f64;
+    let mut observed: Vec<u64> = h.counts().to_vec();
+    let mut p: Vec<f64> = e.windows(2).map(|w| cdf(w[1]) - cdf(w[0])).collect();
+    observed.extend([h.below(), h.above()]);
+    p.extend([cdf(e[0]), 1.0 - cdf(e[e.len() - 1])]);
+    let (mut worst, mut chi2, mut dof) = (0.0f64, 0.0, 0);
+    for (&o, &p) in observed.iter().zip(&p) {
+        let expected = n * p;
+        if p == 0.0 {
+            assert_eq!(o, 0);
+        }
+        if expected >= 5.0 {
+            let sd = (n * p * (1.0 - p)).sqrt();
+            worst = worst.max((o as f64 - expected).abs() / sd);
+            chi2 += (o as f64 - expected).powi(2) / expected;
+            dof += 1;
+        }
+    }
+    (worst, chi2, dof - 1)
+}
+
+/// Upper 10⁻⁴ point of chi-square with `dof` degrees of freedom (Wilson–Hilferty).
+fn chi2_limit(dof: usize) -> f64 {
+    let k = dof as f64;
+    let z = 3.719;
+    k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3)
+}
+
+#[test]
+fn a_maxwellian_sample_scales_to_the_unit_normal() {
+    let mut rng = Rng::new(2024);
+    let (n_slab, n_out) = (200_000, 20_000);
+    let mean = [0.3, -0.2, 0.5];
+    let temperature = [1.7, 1.7, 2.4];
+    let mut g = Grains::default();
+    for k in 0..n_slab + n_out {
+        let m: f64 = if k % 3 == 0 { 2.5 } else { 1.0 };
+        let inside = k < n_slab;
+        let z = if inside {
+            2.0 + 5.0 * rng.uniform()
+        } else {
+            7.0 + 3.0 * rng.uniform()
+        };
+        let p = [20.0 * rng.uniform(), 20.0 * rng.uniform(), z];
+        let mut v: [f64; 3] =
+            std::array::from_fn(|a| mean[a] + (temperature[a] / m).sqrt() * rng.normal());
+        if !inside {
+            v[0] += 100.0;
+        }
+        g.push(p, v, 1.0, m);
+    }
+    let frame = g.frame([20.0, 20.0, 10.0], [true, true, false]);
+    let edges: Vec<f64> = (0..=20).map(|k| -5.0 + 0.5 * k as f64).collect();
+    let spec = |component, reference| VelocityHistogramSpec {
+        component,
+        height: Height::Absolute,
+        z0: 2.0,
+        z1: 7.0,
+        edges: edges.clone(),
+        reference,
+    };
+    let fixed = |a: usize| Reference::Fixed {
+        velocity: mean,
+        temperature: temperature[a],
+    };
+    for (name, component, reference) in [
+        ("x, slab", Component::X, Reference::Slab),
+        ("z, slab", Component::Z, Reference::Slab),
+        ("x, fixed", Component::X, fixed(0)),
+        ("y, fixed", Component::Y, fixed(1)),
+        ("z, fixed", Component::Z, fixed(2)),
+    ] {
+        let mut h = VelocityHistogram::new(spec(component, reference)).unwrap();
+        h.add(&frame).unwrap();
+        assert_eq!(h.total(), n_slab as u64);
+        let (worst, chi2, dof) = compare(&h, normal_cdf);
+        let m = h.moments().unwrap();
+        println!(
+            "{name}: worst bin {worst:.2} sd, chi2 {chi2:.1} / {dof} dof; mean {:.5} ± {:.5}, \
+             variance {:.5} ± {:.5}, skewness {:.5} ± {:.5}, excess kurtosis {:.5} ± {:.5}",
+            m.mean,
+            m.mean_error,
+            m.variance,
+            m.variance_error,
+            m.skewness,
+            m.skewness_error,
+            m.excess_kurtosis,
+            m.excess_kurtosis_error
+        );
+        assert!(worst < 4.0, "{name}: a bin is {worst} sd off");
+        assert!(chi2 < chi2_limit(dof), "{name}: chi2 {chi2} for {dof} dof");
+        assert!(m.mean.abs() < 4.0 * m.mean_error);
+        assert!((m.variance - 1.0).abs() < 4.0 * m.variance_error);
+        assert!(m.skewness.abs() < 4.0 * m.skewness_error);
+        assert!(m.excess_kurtosis.abs() < 4.0 * m.excess_kurtosis_error);
+        // The errors are those of a normal sample, √(6/n) and √(24/n), within the scatter of
+        // the sixth and eighth moments they are estimated from.
+        assert!(relative(
+            m.skewness_error,
+            (6.0 / n_slab as f64).sqrt(),
+            0.1
+        ));
+        assert!(relative(
+            m.excess_kurtosis_error,
+            (24.0 / n_slab as f64).sqrt(),
+            0.25
+        ));
+        let density = h.density().unwrap();
+        let centre = density[10];
+        assert!((centre - (normal_cdf(0.5) - 0.5) / 0.5).abs() < 0.01);
+    }
+
+    // The horizontal magnitude follows the unit Rayleigh law: mean √(π/2), variance (4 − π)/2.
+    let edges: Vec<f64> = (0..=24).map(|k| 0.25 * k as f64).collect();
+    let mut h = VelocityHistogram::new(VelocityHistogramSpec {
+        edges,
+        ..spec(Component::Horizontal, Reference::Slab)
+    })
+    .unwrap();
+    h.add(&frame).unwrap();
+    let (worst, chi2, dof) = compare(&h, rayleigh_cdf);
+    let m = h.moments().unwrap();
+    println!(
+        "horizontal: worst bin {worst:.2} sd, chi2 {chi2:.1} / {dof} dof; mean {:.5} ± {:.5} \
+         (√(π/2) = {:.5}), variance {:.5} ± {:.5} ((4 − π)/2 = {:.5})",
+        m.mean,
+        m.mean_error,
+        (PI / 2.0).sqrt(),
+        m.variance,
+        m.variance_error,
+        (4.0 - PI) / 2.0
+    );
+    assert!(worst < 4.0 && chi2 < chi2_limit(dof));
+    assert!((m.mean - (PI / 2.0).sqrt()).abs() < 4.0 * m.mean_error);
+    assert!((m.variance - (4.0 - PI) / 2.0).abs() < 4.0 * m.variance_error);
+}
+
+#[test]
+fn hand_placed_grains_give_the_exact_scaled_velocities() {
+    // In the slab [1, 2): masses 1, 4, 1 with v_x = 2.5, 0, 0.5 (the last on the slab's lower
+    // face). M = 6, P_x = 3: u_x = 0.5, c_x = 2, −0.5, 0; T_x = (4 + 1 + 0)/3 = 5/3, so
+    // w = c √(m/T_x) = 2s, −s, 0 with s = √(3/5). A fourth grain, above the slab, is left out.
+    let mut g = Grains::default();
+    g.push([0.5, 0.5, 1.2], [2.5, 1.0, 0.0], 1.0, 1.0);
+    g.push([1.5, 0.5, 1.7], [0.0, -2.0, 0.0], 1.0, 4.0);
+    g.push([2.5, 0.5, 1.0], [0.5, 1.0, 0.0], 1.0, 1.0);
+    g.push([3.5, 0.5, 2.0], [100.0, 0.0, 0.0], 1.0, 1.0);
+    let frame = g.frame([4.0, 1.0, 3.0], [true, true, false]);
+    let spec = VelocityHistogramSpec {
+        component: Component::X,
+        height: Height::Absolute,
+        z0: 1.0,
+        z1: 2.0,
+        edges: vec![-1.0, 0.0, 1.0, 2.0],
+        reference: Reference::Slab,
+    };
+    let mut h = VelocityHistogram::new(spec.clone()).unwrap();
+    h.add(&frame).unwrap();
+    assert_eq!(h.counts(), [1, 1, 1]);
+    assert_eq!((h.below(), h.above(), h.total()), (0, 0, 3));
+    assert_eq!(h.density().unwrap(), [1.0 / 3.0; 3]);
+    // Deviations from the mean s/3: 5s/3, −4s/3, −s/3, so μ₂ = 14s²/9, μ₃ = 20s³/27,
+    // μ₄ = 98s⁴/27: skewness 10/(7√14), excess kurtosis 98·81/(27·196) − 3 = −3/2.
+    let s = 0.6f64.sqrt();
+    let m = h.moments().unwrap();
+    println!("{m:?}");
+    assert_eq!(m.count, 3);
+    assert!(close(m.mean, s / 3.0, 1e-15));
+    assert!(close(m.variance, 14.0 * 0.6 / 9.0, 1e-14));
+    assert!(close(m.skewness, 10.0 / (7.0 * 14.0f64.sqrt()), 1e-13));
+    assert!(close(m.excess_kurtosis, -1.5, 1e-13));
+
+    // The same mean and temperature given as fixed values give the same histogram.
+    let fixed = |temperature| VelocityHistogramSpec {
+        reference: Reference::Fixed {
+            velocity: [0.5, 0.0, 0.0],
+            temperature,
+        },
+        ..spec.clone()
+    };
+    let mut f = VelocityHistogram::new(fixed(5.0 / 3.0)).unwrap();
+    f.add(&frame).unwrap();
+    assert_eq!(f.counts(), h.counts());
+    assert!(close(f.moments().unwrap().variance, m.variance, 1e-14));
+    // A colder reference, T_x = 0.6: w = 2/√0.6 ≈ 2.58 falls above the last edge,
+    // −0.5·√(4/0.6) ≈ −1.29 below the first, 0 in [0, 1).
+    let mut f = VelocityHistogram::new(fixed(0.6)).unwrap();
+    f.add(&frame).unwrap();
+    assert_eq!((f.counts(), f.below(), f.above()), (&[0, 1, 0][..], 1, 1));
+
+    // The horizontal magnitude about u = (0.5, −1): c_h = (2, 2), (−0.5, −1), (0, 2) with
+    // Σ m |c_h|² = 8 + 4·1.25 + 4 = 17, T_h = 17/6 and w = |c_h| √(m/T_h) = √(48/17),
+    // √(30/17), √(24/17) ≈ 1.68, 1.33, 1.19.
+    let mut r = VelocityHistogram::new(VelocityHistogramSpec {
+        component: Component::Horizontal,
+        edges: vec![0.0, 0.5, 1.0, 1.5, 2.0],
+        ..spec
+    })
+    .unwrap();
+    r.add(&frame).unwrap();
+    let w = [48.0f64, 30.0, 24.0].map(|x| (x / 17.0).sqrt());
+    assert!(close(
+        r.moments().unwrap().mean,
+        w.iter().sum::<f64>() / 3.0,
+        1e-14
+    ));
+    assert_eq!(r.counts(), [0, 0, 2, 1]);
+}
+
+#[test]
+fn an_empty_slab_has_no_histogram() {
+    let mut g = Grains::default();
+    g.push([0.5, 0.5, 0.5], [1.0, 0.0, 0.0], 1.0, 1.0);
+    let frame = g.frame([1.0; 3], [true; 3]);
+    let spec = VelocityHistogramSpec {
+        component: Component::X,
+        height: Height::Absolute,
+        z0: 0.6,
+        z1: 0.9,
+        edges: vec![-1.0, 1.0],
+        reference: Reference::Slab,
+    };
+    let mut h = VelocityHistogram::new(spec.clone()).unwrap();
+    assert_invalid(h.moments(), "slab", "[0.6, 0.9)");
+    h.add(&frame).unwrap();
+    assert_invalid(h.density(), "slab", "[0.6, 0.9)");
+    // One grain in the slab has no temperature of its own: the frame is skipped.
+    let mut h = VelocityHistogram::new(VelocityHistogramSpec { z0: 0.0, ..spec }).unwrap();
+    h.add(&frame).unwrap();
+    assert_eq!((h.frames(), h.skipped(), h.total()), (1, 1, 0));
+    assert_invalid(h.moments(), "slab", "[0, 0.9)");
+}
+
+#[test]
+fn histogram_counts_add_over_frames() {
+    let (a, b) = two_frames();
+    let spec = VelocityHistogramSpec {
+        component: Component::Z,
+        height: Height::Absolute,
+        z0: 0.0,
+        z1: 4.0,
+        edges: vec![-3.0, -1.0, 0.0, 1.0, 3.0],
+        reference: Reference::Fixed {
+            velocity: [0.0; 3],
+            temperature: 1.0,
+        },
+    };
+    let hist = |gs: &[&Grains]| {
+        let mut h = VelocityHistogram::new(spec.clone()).unwrap();
+        for g in gs {
+            h.add(&g.frame([4.0; 3], [true, true, false])).unwrap();
+        }
+        h
+    };
+    let (ha, hb, hab) = (hist(&[&a]), hist(&[&b]), hist(&[&a, &b]));
+    for k in 0..4 {
+        assert_eq!(hab.counts()[k], ha.counts()[k] + hb.counts()[k]);
+    }
+    assert_eq!((hab.total(), hab.frames()), (100, 2));
+}
+
+#[test]
+fn histograms_do_not_depend_on_the_thread_count() {
+    let g = large_gas();
+    same_for_any_thread_count(|| {
+        let mut v = VelocityHistogram::new(VelocityHistogramSpec {
+            component: Component::Horizontal,
+            height: Height::Absolute,
+            z0: 3.0,
+            z1: 27.0,
+            edges: vec![0.0, 0.5, 1.0, 2.0, 4.0],
+            reference: Reference::Slab,
+        })
+        .unwrap();
+        v.add(&g.frame([30.0; 3], [true; 3])).unwrap();
+        v
+    });
+}
+
+#[test]
+fn bad_histogram_input_is_refused_by_name_and_value() {
+    let hist = VelocityHistogramSpec {
+        component: Component::X,
+        height: Height::Absolute,
+        z0: 0.0,
+        z1: 1.0,
+        edges: vec![0.0, 1.0],
+        reference: Reference::Slab,
+    };
+    let with_edges = |edges: Vec<f64>| {
+        VelocityHistogram::new(VelocityHistogramSpec {
+            edges,
+            ..hist.clone()
+        })
+    };
+    assert_invalid(with_edges(vec![]), "edges", "0 edges");
+    assert_invalid(with_edges(vec![1.0]), "edges", "1 edges");
+    assert_invalid(with_edges(vec![0.0, 1.0, 1.0]), "edges[2]", "1");
+    assert_invalid(with_edges(vec![0.0, 2.0, 1.0]), "edges[2]", "1");
+    assert_invalid(with_edges(vec![f64::NAN, 1.0]), "edges[0]", "NaN");
+    assert_invalid(
+        VelocityHistogram::new(VelocityHistogramSpec {
+            z1: 0.0,
+            ..hist.clone()
+        }),
+        "z1",
+        "0",
+    );
+    assert_invalid(
+        VelocityHistogram::new(VelocityHistogramSpec {
+            reference: Reference::Fixed {
+                velocity: [0.0; 3],
+                temperature: 0.0,
+            },
+            ..hist.clone()
+        }),
+        "temperature",
+        "0",
+    );
+    assert_invalid("vertical".parse::<Component>(), "component", "vertical");
 }

@@ -1,5 +1,5 @@
-//! Observables computed from a snapshot: fields by height ([`slab`]) and fields on a
-//! horizontal grid ([`horizontal`]).
+//! Observables computed from a snapshot: fields by height ([`slab`]), fields on a horizontal
+//! grid ([`horizontal`]), and scaled velocity histograms and their moments ([`histogram`]).
 //!
 //! Every analysis reads a [`Frame`], a borrowed view of one configuration, so it depends on
 //! nothing but the numbers. Each is an accumulator: `add` frames one at a time (samples, drive
@@ -17,9 +17,11 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::snapshot::Snapshot;
 
+pub mod histogram;
 pub mod horizontal;
 pub mod slab;
 
+pub use histogram::{Component, Moments, Reference, VelocityHistogram, VelocityHistogramSpec};
 pub use horizontal::{GridCell, GridSpec, HorizontalFields};
 pub use slab::{SlabBin, SlabFields, SlabSpec};
 
