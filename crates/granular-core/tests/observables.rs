@@ -440,6 +440,73 @@ fn bad_slab_input_is_refused_by_name_and_value() {
     assert_invalid(s.add(&f), "phase", "inf");
 }
 
+#[test]
+fn bad_frames_are_refused_by_name_and_value_everywhere() {
+    let mut g = Grains::default();
+    g.push([1.0, 1.0, 1.0], [0.0; 3], 1.0, 1.0);
+    g.push([1.5, 1.0, 1.0], [0.0; 3], 1.0, 1.0);
+    g.angular_velocities = Some(vec![0.0; 6]);
+    g.inertia_factors = Some(vec![0.4; 2]);
+    type Spoil = fn(&mut Grains, &mut f64, &mut f64);
+    let cases: [(Spoil, &str, &str); 9] = [
+        (
+            |g, _, _| g.positions[4] = f64::NAN,
+            "positions[1, 1]",
+            "NaN",
+        ),
+        (
+            |g, _, _| g.velocities[2] = f64::INFINITY,
+            "velocities[0, 2]",
+            "inf",
+        ),
+        (
+            |g, _, _| g.angular_velocities.as_mut().unwrap()[3] = f64::NAN,
+            "angular_velocities[1, 0]",
+            "NaN",
+        ),
+        (|g, _, _| g.diameters[1] = -1.0, "diameters[1]", "-1"),
+        (|g, _, _| g.masses[0] = 0.0, "masses[0]", "0"),
+        (
+            |g, _, _| g.inertia_factors.as_mut().unwrap()[1] = -0.1,
+            "inertia_factors[1]",
+            "-0.1",
+        ),
+        (|_, phase, _| *phase = 1.0, "phase", "1"),
+        (|_, phase, _| *phase = -0.25, "phase", "-0.25"),
+        (|_, _, plate| *plate = f64::NAN, "plate_height", "NaN"),
+    ];
+    for (spoil, field, value) in cases {
+        let mut bad = g.clone();
+        let (mut phase, mut plate) = (0.0, 0.0);
+        spoil(&mut bad, &mut phase, &mut plate);
+        let mut frame = bad.frame([2.0; 3], [true; 3]);
+        frame.phase = phase;
+        frame.plate_height = plate;
+        let mut slab = SlabFields::new(SlabSpec::heights(0.0, 2.0, 0.5)).unwrap();
+        assert_invalid(slab.add(&frame), field, value);
+        let mut grid = HorizontalFields::new(GridSpec {
+            height: Height::Absolute,
+            nx: 2,
+            ny: 2,
+            quantile: 0.0,
+        })
+        .unwrap();
+        assert_invalid(grid.add(&frame), field, value);
+        let mut hist = VelocityHistogram::new(VelocityHistogramSpec {
+            component: Component::X,
+            height: Height::Absolute,
+            z0: 0.0,
+            z1: 2.0,
+            edges: vec![-1.0, 1.0],
+            reference: Reference::Slab,
+        })
+        .unwrap();
+        assert_invalid(hist.add(&frame), field, value);
+        // Nothing was added.
+        assert_eq!((slab.frames(0), grid.frames(), hist.frames()), (0, 0, 0));
+    }
+}
+
 // Fields on a horizontal grid.
 
 #[test]

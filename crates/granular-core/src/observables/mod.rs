@@ -14,7 +14,7 @@ use std::ops::Range;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::error::{Error, Result};
+use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::snapshot::Snapshot;
 
 pub mod histogram;
@@ -80,8 +80,10 @@ impl<'a> Frame<'a> {
         self.diameters.len()
     }
 
-    /// Checks that every array has one entry (or row of 3) per grain and that the box lengths
-    /// are positive.
+    /// Checks that every array has one entry (or row of 3) per grain, that every number is
+    /// finite, that box lengths, diameters and masses are positive and inertia factors not
+    /// negative, and that the phase is in [0, 1). A bad entry is named by its index, as in
+    /// `positions[12, 2]`.
     pub fn check(&self) -> Result<()> {
         let n = self.n();
         let rows = |field: &str, len: usize| -> Result<()> {
@@ -114,7 +116,42 @@ impl<'a> Frame<'a> {
             ones("inertia_factors", k.len())?;
         }
         for (k, &l) in self.box_size.iter().enumerate() {
-            crate::error::check_positive(&format!("box_size[{k}]"), l)?;
+            check_positive(&format!("box_size[{k}]"), l)?;
+        }
+        let finite_rows = |field: &str, flat: &[f64]| -> Result<()> {
+            match flat.iter().position(|x| !x.is_finite()) {
+                Some(k) => Err(Error::invalid(
+                    format!("{field}[{}, {}]", k / 3, k % 3),
+                    flat[k],
+                    "must be a finite number",
+                )),
+                None => Ok(()),
+            }
+        };
+        finite_rows("positions", self.positions)?;
+        finite_rows("velocities", self.velocities)?;
+        if let Some(w) = self.angular_velocities {
+            finite_rows("angular_velocities", w)?;
+        }
+        let each = |field: &str, values: &[f64], check: fn(&str, f64) -> Result<()>| match values
+            .iter()
+            .position(|&x| check("", x).is_err())
+        {
+            Some(i) => check(&format!("{field}[{i}]"), values[i]),
+            None => Ok(()),
+        };
+        each("diameters", self.diameters, check_positive)?;
+        each("masses", self.masses, check_positive)?;
+        if let Some(k) = self.inertia_factors {
+            each("inertia_factors", k, check_non_negative)?;
+        }
+        check_phase(self.phase)?;
+        if !self.plate_height.is_finite() {
+            return Err(Error::invalid(
+                "plate_height",
+                self.plate_height,
+                "must be a finite number",
+            ));
         }
         Ok(())
     }
@@ -175,6 +212,18 @@ impl Height {
             Height::AbovePlate => frame.plate_height,
         }
     }
+}
+
+/// Checks that a drive phase is a finite number in [0, 1).
+pub(crate) fn check_phase(phase: f64) -> Result<()> {
+    if !(0.0..1.0).contains(&phase) {
+        return Err(Error::invalid(
+            "phase",
+            phase,
+            "must be a finite number in [0, 1)",
+        ));
+    }
+    Ok(())
 }
 
 fn row(flat: &[f64], i: usize) -> DVec3 {

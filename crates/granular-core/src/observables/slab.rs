@@ -18,7 +18,9 @@
 //! that crosses z = L_z is counted above L_z.
 
 use crate::error::{check_positive, Error, Result};
-use crate::observables::{add_into, bin_count, check_count, check_interval, map_chunks, MAX_BINS};
+use crate::observables::{
+    add_into, bin_count, check_count, check_interval, check_phase, map_chunks, MAX_BINS,
+};
 use crate::observables::{Frame, Height};
 
 /// Where the slabs lie and how finely the drive phase is resolved.
@@ -132,12 +134,10 @@ impl SlabFields {
         self.spec.n_phase
     }
 
-    /// The phase bin a frame of drive phase `phase` falls in (phase taken modulo 1).
+    /// The phase bin a frame of drive phase `phase` in [0, 1) falls in.
     pub fn phase_bin(&self, phase: f64) -> Result<usize> {
-        if !phase.is_finite() {
-            return Err(Error::invalid("phase", phase, "must be a finite number"));
-        }
-        let k = (phase.rem_euclid(1.0) * self.spec.n_phase as f64).floor() as usize;
+        check_phase(phase)?;
+        let k = (phase * self.spec.n_phase as f64).floor() as usize;
         Ok(k.min(self.spec.n_phase - 1))
     }
 
@@ -274,7 +274,7 @@ mod tests {
     }
 
     #[test]
-    fn phase_bins_wrap_modulo_one() {
+    fn phase_bins_cover_the_unit_interval() {
         let spec = SlabSpec {
             n_phase: 4,
             ..SlabSpec::heights(0.0, 1.0, 0.5)
@@ -283,9 +283,10 @@ mod tests {
         assert_eq!(s.phase_bin(0.0).unwrap(), 0);
         assert_eq!(s.phase_bin(0.26).unwrap(), 1);
         assert_eq!(s.phase_bin(0.999_999).unwrap(), 3);
-        assert_eq!(s.phase_bin(1.6).unwrap(), 2);
-        assert_eq!(s.phase_bin(-0.1).unwrap(), 3);
-        assert!(s.phase_bin(f64::NAN).is_err());
+        assert_eq!(s.phase_bin(1.0 - f64::EPSILON / 2.0).unwrap(), 3);
+        for phase in [1.0, 1.6, -0.1, f64::NAN] {
+            assert!(s.phase_bin(phase).is_err(), "phase {phase} accepted");
+        }
     }
 
     #[test]
