@@ -1,11 +1,12 @@
 //! Observables against answers known independently: exact volumes and hand-computed means
-//! and temperatures of hand-placed grains, and the Maxwellian within its statistical errors.
+//! and temperatures of hand-placed grains, the Maxwellian and uniformly spread points within
+//! their statistical errors, a lattice's shells, and pair sums by brute force.
 
 use std::f64::consts::PI;
 
 use granular_core::observables::{
-    Component, Frame, GridSpec, Height, HorizontalFields, Reference, SlabBin, SlabFields, SlabSpec,
-    VelocityHistogram, VelocityHistogramSpec,
+    Component, Frame, GridSpec, Height, HorizontalFields, MeanVelocity, PairCorrelation, PairSpec,
+    Reference, SlabBin, SlabFields, SlabSpec, VelocityHistogram, VelocityHistogramSpec,
 };
 use granular_core::rng::Rng;
 use granular_core::{presets, Error, Simulation, Snapshot};
@@ -984,4 +985,468 @@ fn bad_histogram_input_is_refused_by_name_and_value() {
         "0",
     );
     assert_invalid("vertical".parse::<Component>(), "component", "vertical");
+}
+
+// Pair statistics.
+
+/// The region, sampled grains and sums of pairs by direct O(N²) enumeration.
+struct BruteForce {
+    pairs: Vec<u64>,
+    parallel: Vec<f64>,
+    perpendicular: Vec<f64>,
+    /// Σ |term|, the scale of the rounding in a sum.
+    parallel_scale: Vec<f64>,
+    perpendicular_scale: Vec<f64>,
+}
+
+/// Every pair of sampled grains, separations by the minimum image on periodic axes (never
+/// vertically with a slab). Positions must already lie in [0, L) on periodic axes.
+fn brute_force(frame: &Frame, spec: &PairSpec) -> BruteForce {
+    let n_bins = (spec.r_max / spec.dr - 1e-9).ceil() as usize;
+    let mut wrap = frame.periodic;
+    let origin = match spec.height {
+        Height::Absolute => 0.0,
+        Height::AbovePlate => frame.plate_height,
+    };
+    let grains: Vec<usize> = (0..frame.n())
+        .filter(|&i| match spec.slab {
+            Some([z0, z1]) => {
+                let z = frame.positions[3 * i + 2] - origin;
+                z >= z0 && z < z1
+            }
+            None => true,
+        })
+        .collect();
+    if spec.slab.is_some() {
+        wrap[2] = false;
+    }
+    let v = |i: usize| [0, 1, 2].map(|a| frame.velocities[3 * i + a]);
+    let mean = match spec.mean {
+        MeanVelocity::Fixed(u) => u,
+        MeanVelocity::Frame => {
+            let mass: f64 = grains.iter().map(|&i| frame.masses[i]).sum();
+            [0, 1, 2].map(|a| {
+                grains
+                    .iter()
+                    .map(|&i| frame.masses[i] * v(i)[a])
+                    .sum::<f64>()
+                    / mass
+            })
+        }
+    };
+    let c = |i: usize| [0, 1, 2].map(|a| v(i)[a] - mean[a]);
+    let mut out = BruteForce {
+        pairs: vec![0; n_bins],
+        parallel: vec![0.0; n_bins],
+        perpendicular: vec![0.0; n_bins],
+        parallel_scale: vec![0.0; n_bins],
+        perpendicular_scale: vec![0.0; n_bins],
+    };
+    for (x, &i) in grains.iter().enumerate() {
+        for &j in &grains[x + 1..] {
+            let mut d = [0.0; 3];
+            for a in 0..3 {
+                d[a] = frame.positions[3 * j + a] - frame.positions[3 * i + a];
+                if wrap[a] {
+                    let l = frame.box_size[a];
+                    d[a] -= l * (d[a] / l).round();
+                }
+            }
+            let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if r >= spec.r_max {
+                continue;
+            }
+            let k = ((r / spec.dr) as usize).min(n_bins - 1);
+            let (ci, cj) = (c(i), c(j));
+            let along = |w: [f64; 3]| (w[0] * d[0] + w[1] * d[1] + w[2] * d[2]) / r;
+            let parallel = along(ci) * along(cj);
+            let dot = ci[0] * cj[0] + ci[1] * cj[1] + ci[2] * cj[2];
+            let perpendicular = 0.5 * (dot - parallel);
+            out.pairs[k] += 1;
+            out.parallel[k] += parallel;
+            out.perpendicular[k] += perpendicular;
+            out.parallel_scale[k] += parallel.abs();
+            out.perpendicular_scale[k] += perpendicular.abs();
+        }
+    }
+    out
+}
+
+/// n random grains in [0, size) with normal velocities and masses 1 or 2.
+fn random_grains(rng: &mut Rng, n: usize, size: [f64; 3]) -> Grains {
+    let mut g = Grains::default();
+    for k in 0..n {
+        let p = size.map(|l| l * rng.uniform());
+        let v = [rng.normal() + 0.3, rng.normal(), rng.normal() - 0.2];
+        g.push(p, v, 1.0, if k % 2 == 0 { 1.0 } else { 2.0 });
+    }
+    g
+}
+
+#[test]
+fn pair_sums_equal_a_brute_force_enumeration() {
+    let mut rng = Rng::new(17);
+    let frame_mean = PairSpec::new(2.9, 0.1);
+    let cases = [
+        // Walls below and above; cells of exactly 2 across the periodic axes.
+        (
+            "layer",
+            [6.0, 7.0, 8.0],
+            [true, true, false],
+            300,
+            frame_mean,
+        ),
+        // Two cells a side on a periodic cube: the neighbours on either side are one cell.
+        (
+            "cube, two cells",
+            [6.0; 3],
+            [true; 3],
+            300,
+            PairSpec {
+                r_max: 2.95,
+                dr: 0.25,
+                mean: MeanVelocity::Fixed([0.1, 0.0, -0.3]),
+                ..frame_mean
+            },
+        ),
+        // Many more cells than grains: cells are widened.
+        (
+            "dilute",
+            [40.0; 3],
+            [true; 3],
+            6000,
+            PairSpec::new(0.95, 0.05),
+        ),
+        // Walls all round.
+        (
+            "closed box",
+            [5.0, 6.0, 7.0],
+            [false; 3],
+            400,
+            PairSpec::new(4.9, 0.3),
+        ),
+        // A slab above the plate, not wrapped vertically though the box is.
+        (
+            "slab",
+            [6.0, 6.0, 8.0],
+            [true; 3],
+            400,
+            PairSpec {
+                r_max: 2.5,
+                dr: 0.2,
+                height: Height::AbovePlate,
+                slab: Some([1.5, 4.5]),
+                mean: MeanVelocity::Frame,
+            },
+        ),
+    ];
+    for (name, size, periodic, n, spec) in cases {
+        let g = random_grains(&mut rng, n, size);
+        let mut frame = g.frame(size, periodic);
+        frame.plate_height = 0.7;
+        let mut p = PairCorrelation::new(spec).unwrap();
+        p.add(&frame).unwrap();
+        let exact = brute_force(&frame, &spec);
+        assert_eq!(p.n_bins(), exact.pairs.len(), "{name}");
+        let total: u64 = exact.pairs.iter().sum();
+        println!("{name}: {total} pairs in {} bins", p.n_bins());
+        assert!(total > 500, "{name}: too few pairs to test anything");
+        for (k, b) in p.bins().iter().enumerate() {
+            assert_eq!(b.pairs, exact.pairs[k], "{name}, bin {k}");
+            if b.pairs == 0 {
+                assert!(b.parallel.is_nan() && b.perpendicular.is_nan());
+                continue;
+            }
+            let count = b.pairs as f64;
+            let par = exact.parallel[k] / count;
+            let perp = exact.perpendicular[k] / count;
+            let tol = |scale: f64| 1e-12 * scale / count;
+            assert!(
+                (b.parallel - par).abs() <= tol(exact.parallel_scale[k]),
+                "{name}, bin {k}: parallel {} vs {par}",
+                b.parallel
+            );
+            assert!(
+                (b.perpendicular - perp).abs() <= tol(exact.perpendicular_scale[k]),
+                "{name}, bin {k}: perpendicular {} vs {perp}",
+                b.perpendicular
+            );
+        }
+    }
+}
+
+#[test]
+fn a_cubic_lattice_has_its_shells_and_its_checkerboard_correlations() {
+    // 6³ sites of spacing a = 1.5 in a periodic cube of side 9, velocity ±x̂ by the parity of
+    // the site. A shell of sites (i, j, k)·a holds z sites per grain at distance a√(i²+j²+k²);
+    // its pairs have c₁·c₂ = (−1)^(i+j+k) and, by cubic symmetry, ⟨n_x²⟩ = 1/3, so that
+    // ⟨c₁∥c₂∥⟩ = ½⟨c₁⊥·c₂⊥⟩ = (−1)^(i+j+k)/3.
+    let (a, sites) = (1.5, 6);
+    let mut g = Grains::default();
+    for i in 0..sites {
+        for j in 0..sites {
+            for k in 0..sites {
+                let sign = if (i + j + k) % 2 == 0 { 1.0 } else { -1.0 };
+                let p = [i, j, k].map(|x| a * x as f64);
+                g.push(p, [sign, 0.0, 0.0], 1.0, 1.0);
+            }
+        }
+    }
+    let n = g.diameters.len() as f64;
+    let l = a * sites as f64;
+    let mut p = PairCorrelation::new(PairSpec::new(4.0, 0.13)).unwrap();
+    p.add(&g.frame([l; 3], [true; 3])).unwrap();
+    // (squared distance in a², sites per grain, parity): 3a = 4.5 lies beyond r_max = 4.
+    let shells = [
+        (1.0, 6.0, -1.0),
+        (2.0, 12.0, 1.0),
+        (3.0, 8.0, -1.0),
+        (4.0, 6.0, 1.0),
+        (5.0, 24.0, -1.0),
+        (6.0, 24.0, 1.0),
+    ];
+    let mut expected = vec![None; p.n_bins()];
+    for (d2, z, parity) in shells {
+        let r: f64 = a * f64::sqrt(d2);
+        expected[(r / 0.13) as usize] = Some((n * z / 2.0, parity / 3.0));
+    }
+    for (k, b) in p.bins().iter().enumerate() {
+        match expected[k] {
+            Some((pairs, correlation)) => {
+                println!(
+                    "[{:.2}, {:.2}): {} pairs, g = {:.3}, parallel {}, perpendicular {}",
+                    b.r_lo, b.r_hi, b.pairs, b.radial_distribution, b.parallel, b.perpendicular
+                );
+                assert_eq!(b.pairs as f64, pairs, "bin {k}");
+                assert!(close(b.parallel, correlation, 1e-12));
+                assert!(close(b.perpendicular, correlation, 1e-12));
+                // Uniform points would put N(N − 1)/(2V)·4π(r_hi³ − r_lo³)/3 pairs here.
+                let ideal = n * (n - 1.0) / (2.0 * l.powi(3)) * 4.0 * PI / 3.0
+                    * (b.r_hi.powi(3) - b.r_lo.powi(3));
+                assert!(close(b.ideal_pairs, ideal, 1e-12));
+                assert!(close(b.radial_distribution, pairs / ideal, 1e-12));
+            }
+            None => assert_eq!(b.pairs, 0, "bin {k}"),
+        }
+    }
+    assert_eq!(p.edges().last(), Some(&4.0));
+}
+
+#[test]
+fn three_hand_placed_grains_give_their_exact_pair_products() {
+    // Grains 1 and 2 meet across the periodic face x = 0: d = (−1, 0, 0). Grain 3 sits 1.2
+    // above grain 1, and at d = (1, 0, 1.2) from grain 2 through the same face.
+    let mut g = Grains::default();
+    g.push([0.5, 2.0, 2.0], [1.0, 2.0, 3.0], 1.0, 1.0);
+    g.push([3.5, 2.0, 2.0], [4.0, 5.0, 6.0], 1.0, 1.0);
+    g.push([0.5, 2.0, 3.2], [0.0, 0.0, 1.0], 1.0, 1.0);
+    let mut p = PairCorrelation::new(PairSpec {
+        mean: MeanVelocity::Fixed([0.0; 3]),
+        ..PairSpec::new(2.0, 0.5)
+    })
+    .unwrap();
+    p.add(&g.frame([4.0; 3], [true; 3])).unwrap();
+    // [1, 1.5): pair 1–2 with c∥ products (−1)(−4) = 4 and ½(32 − 4) = 14; pair 1–3 with 3·1
+    // and ½(3 − 3) = 0.
+    let b = p.bin(2);
+    println!("{b:?}");
+    assert_eq!(b.pairs, 2);
+    assert_eq!((b.parallel, b.perpendicular), (3.5, 7.0));
+    assert!(close(b.parallel_error, (0.25f64 / 2.0).sqrt(), 1e-15));
+    assert!(close(b.perpendicular_error, (49.0f64 / 2.0).sqrt(), 1e-15));
+    // [1.5, 2): pair 2–3 at √2.44 with c₂·n = 11.2/√2.44 and c₃·n = 1.2/√2.44.
+    let b = p.bin(3);
+    let parallel = 11.2 * 1.2 / 2.44;
+    assert_eq!(b.pairs, 1);
+    assert!(close(b.parallel, parallel, 1e-14));
+    assert!(close(b.perpendicular, 0.5 * (6.0 - parallel), 1e-14));
+    assert_eq!((p.bin(0).pairs, p.bin(1).pairs), (0, 0));
+    assert!(p.bin(0).parallel.is_nan());
+    // Three points in 64σ³: N(N − 1)/(2V)·4π(2³ − 1.5³)/3 uniform pairs in the last bin.
+    let ideal = 3.0 / 64.0 * 4.0 * PI / 3.0 * (8.0 - 3.375);
+    assert!(close(p.bin(3).ideal_pairs, ideal, 1e-14));
+}
+
+/// Largest |g − 1| over the bins, in units of the error given.
+fn worst_deviation(values: impl Iterator<Item = (f64, f64)>) -> f64 {
+    values.fold(0.0f64, |w, (x, e)| w.max((x - 1.0).abs() / e))
+}
+
+#[test]
+fn independent_maxwellian_velocities_are_uncorrelated_and_uniform_points_have_g_one() {
+    let mut rng = Rng::new(29);
+    let g = ideal_gas(&mut rng, 20_000, 30.0);
+    let frame = g.frame([30.0; 3], [true; 3]);
+    for mean in [MeanVelocity::Frame, MeanVelocity::Fixed([0.0; 3])] {
+        let mut p = PairCorrelation::new(PairSpec {
+            mean,
+            ..PairSpec::new(5.0, 0.25)
+        })
+        .unwrap();
+        p.add(&frame).unwrap();
+        let bins = p.bins();
+        let pairs: u64 = bins.iter().map(|b| b.pairs).sum();
+        let (mut par, mut perp) = (0.0f64, 0.0f64);
+        for b in &bins {
+            par = par.max(b.parallel.abs() / b.parallel_error);
+            perp = perp.max(b.perpendicular.abs() / b.perpendicular_error);
+            // Unit temperature: each product has variance ⟨c_x²⟩² = 1, ¼·2 = ½ across.
+            let n = b.pairs as f64;
+            assert!(relative(b.parallel_error, 1.0 / n.sqrt(), 0.1));
+            assert!(relative(
+                b.perpendicular_error,
+                0.5f64.sqrt() / n.sqrt(),
+                0.1
+            ));
+        }
+        let worst_g = worst_deviation(
+            bins.iter()
+                .map(|b| (b.radial_distribution, b.radial_distribution_error)),
+        );
+        println!(
+            "{mean:?}: {pairs} pairs; largest |parallel| {par:.2}, |perpendicular| {perp:.2}, \
+             |g − 1| {worst_g:.2} standard errors"
+        );
+        assert!(par < 4.0 && perp < 4.0 && worst_g < 4.0);
+    }
+}
+
+#[test]
+fn uniform_points_between_walls_and_in_a_slab_have_g_one() {
+    // On a bounded axis separations near r_max fit half as often as in a periodic box; the
+    // normalisation must allow for it. Pair counts of one frame covary through the walls, so
+    // the error is taken from the scatter between independent frames.
+    let mut rng = Rng::new(31);
+    let cases = [
+        (
+            "walls in x and z",
+            [20.0; 3],
+            [false, true, false],
+            PairSpec::new(10.0, 1.0),
+        ),
+        (
+            "walls all round",
+            [14.0; 3],
+            [false; 3],
+            PairSpec::new(7.0, 0.7),
+        ),
+        (
+            "slab of a periodic box",
+            [20.0; 3],
+            [true; 3],
+            PairSpec {
+                slab: Some([5.0, 12.0]),
+                ..PairSpec::new(6.0, 0.6)
+            },
+        ),
+    ];
+    let frames = 24;
+    for (name, size, periodic, spec) in cases {
+        let mut all = PairCorrelation::new(spec).unwrap();
+        let mut each: Vec<Vec<f64>> = Vec::new();
+        for _ in 0..frames {
+            let g = random_grains(&mut rng, 2000, size);
+            let frame = g.frame(size, periodic);
+            let mut one = PairCorrelation::new(spec).unwrap();
+            one.add(&frame).unwrap();
+            all.add(&frame).unwrap();
+            each.push(one.bins().iter().map(|b| b.radial_distribution).collect());
+        }
+        let k = frames as f64;
+        let worst = worst_deviation((0..all.n_bins()).map(|b| {
+            let mean = each.iter().map(|g| g[b]).sum::<f64>() / k;
+            let var = each.iter().map(|g| (g[b] - mean).powi(2)).sum::<f64>() / (k - 1.0);
+            (mean, (var / k).sqrt())
+        }));
+        let last = all.bin(all.n_bins() - 1);
+        println!(
+            "{name}: |g − 1| at most {worst:.2} standard errors; last bin g = {:.4} ± {:.4}",
+            last.radial_distribution, last.radial_distribution_error
+        );
+        assert!(worst < 4.0, "{name}");
+        // The accumulated frames give the pooled ratio.
+        let pooled = all.bin(3);
+        assert_eq!(pooled.samples, frames as u64);
+        assert!(close(
+            pooled.radial_distribution,
+            pooled.pairs as f64 / pooled.ideal_pairs,
+            1e-15
+        ));
+    }
+}
+
+#[test]
+fn pair_statistics_do_not_depend_on_the_thread_count() {
+    let g = large_gas();
+    same_for_any_thread_count(|| {
+        let mut p = PairCorrelation::new(PairSpec::new(2.5, 0.1)).unwrap();
+        p.add(&g.frame([30.0; 3], [true; 3])).unwrap();
+        p
+    });
+}
+
+#[test]
+fn bad_pair_input_is_refused_by_name_and_value() {
+    let spec = PairSpec::new(1.0, 0.1);
+    for (r_max, text) in [(0.0, "0"), (-1.0, "-1"), (f64::NAN, "NaN")] {
+        assert_invalid(
+            PairCorrelation::new(PairSpec { r_max, ..spec }),
+            "r_max",
+            text,
+        );
+    }
+    for (dr, text) in [(0.0, "0"), (f64::NAN, "NaN"), (1e-9, "0.000000001")] {
+        assert_invalid(PairCorrelation::new(PairSpec { dr, ..spec }), "dr", text);
+    }
+    assert_invalid(
+        PairCorrelation::new(PairSpec {
+            slab: Some([2.0, 1.0]),
+            ..spec
+        }),
+        "slab[1]",
+        "1",
+    );
+    assert_invalid(
+        PairCorrelation::new(PairSpec {
+            mean: MeanVelocity::Fixed([0.0, f64::NAN, 0.0]),
+            ..spec
+        }),
+        "mean[1]",
+        "NaN",
+    );
+
+    // r_max against the box of the frame: half a periodic length, a whole bounded one, the
+    // slab's thickness.
+    let mut g = Grains::default();
+    g.push([1.0, 1.0, 1.0], [0.0; 3], 1.0, 1.0);
+    g.push([2.0, 1.0, 1.0], [0.0; 3], 1.0, 1.0);
+    let add = |spec: PairSpec, size: [f64; 3], periodic: [bool; 3]| {
+        PairCorrelation::new(spec)
+            .unwrap()
+            .add(&g.frame(size, periodic))
+    };
+    let r = |r_max| PairSpec::new(r_max, 0.1);
+    assert!(add(r(2.0), [10.0, 4.0, 10.0], [true; 3]).is_ok());
+    assert_invalid(add(r(2.5), [10.0, 4.0, 10.0], [true; 3]), "r_max", "2.5");
+    assert!(add(r(3.0), [3.0, 10.0, 10.0], [false, true, true]).is_ok());
+    assert_invalid(
+        add(r(3.5), [3.0, 10.0, 10.0], [false, true, true]),
+        "r_max",
+        "3.5",
+    );
+    let slab = PairSpec {
+        slab: Some([0.0, 1.0]),
+        ..r(1.5)
+    };
+    assert_invalid(add(slab, [10.0; 3], [true; 3]), "r_max", "1.5");
+
+    // Two sampled grains at one place.
+    g.push([2.0, 1.0, 1.0], [1.0; 3], 1.0, 1.0);
+    let mut p = PairCorrelation::new(r(2.0)).unwrap();
+    assert_invalid(
+        p.add(&g.frame([10.0; 3], [true; 3])),
+        "positions[2]",
+        "[2.0, 1.0, 1.0]",
+    );
+    assert_eq!(p.frames(), 0);
 }

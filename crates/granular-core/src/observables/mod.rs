@@ -1,5 +1,6 @@
 //! Observables computed from a snapshot: fields by height ([`slab`]), fields on a horizontal
-//! grid ([`horizontal`]), and scaled velocity histograms and their moments ([`histogram`]).
+//! grid ([`horizontal`]), scaled velocity histograms and their moments ([`histogram`]), and the
+//! radial distribution and velocity correlations of pairs by separation ([`pair`]).
 //!
 //! Every analysis reads a [`Frame`], a borrowed view of one configuration, so it depends on
 //! nothing but the numbers. Each is an accumulator: `add` frames one at a time (samples, drive
@@ -19,10 +20,12 @@ use crate::snapshot::Snapshot;
 
 pub mod histogram;
 pub mod horizontal;
+pub mod pair;
 pub mod slab;
 
 pub use histogram::{Component, Moments, Reference, VelocityHistogram, VelocityHistogramSpec};
 pub use horizontal::{GridCell, GridSpec, HorizontalFields};
+pub use pair::{MeanVelocity, PairBin, PairCorrelation, PairSpec};
 pub use slab::{SlabBin, SlabFields, SlabSpec};
 
 /// K = 4I/(mσ²) assumed when a frame gives no inertia factors: a uniform sphere.
