@@ -5,11 +5,13 @@
 use std::f64::consts::PI;
 
 use granular_core::observables::{
-    Component, Frame, GridSpec, Height, HorizontalFields, MeanVelocity, PairCorrelation, PairSpec,
-    Reference, SlabBin, SlabFields, SlabSpec, VelocityHistogram, VelocityHistogramSpec,
+    inertia_factors, periodic_axes, Component, Frame, GridSpec, Height, HorizontalFields,
+    MeanVelocity, PairCorrelation, PairSpec, Reference, SlabBin, SlabFields, SlabSpec,
+    VelocityHistogram, VelocityHistogramSpec,
 };
+use granular_core::presets::{LayerContainer, VibratedLayer};
 use granular_core::rng::Rng;
-use granular_core::{presets, Error, Simulation, Snapshot};
+use granular_core::{presets, Error, Side, Simulation, Snapshot, Species};
 
 /// Owned grain arrays that lend a [`Frame`].
 #[derive(Default, Clone)]
@@ -174,7 +176,9 @@ fn a_snapshot_of_a_run_is_read_whole() {
     let mut sim = Simulation::new(presets::elastic_gas(500, 0.3, 1).unwrap()).unwrap();
     sim.advance(0.5, u64::MAX).unwrap();
     let snapshot = Snapshot::of(&sim);
-    let frame = Frame::of(&snapshot, [true; 3]);
+    let periodic = periodic_axes(&sim.scene().container);
+    assert_eq!(periodic, [true; 3]);
+    let frame = Frame::of(&snapshot, periodic);
     let [lx, ly, lz] = snapshot.box_size;
     let dz = 0.7;
     let mut s = SlabFields::new(SlabSpec::heights(-1.0, lz + 1.0, dz)).unwrap();
@@ -1449,4 +1453,154 @@ fn bad_pair_input_is_refused_by_name_and_value() {
         "[2.0, 1.0, 1.0]",
     );
     assert_eq!(p.frames(), 0);
+}
+
+// A live run.
+
+#[test]
+fn every_observable_reads_a_snapshot_of_a_live_layer() {
+    // A shaken rough layer between walls in x, of two species of different inertia factors.
+    let scene = presets::vibrated_layer(&VibratedLayer {
+        lx: 20.0,
+        ly: 8.0,
+        container: LayerContainer::Box {
+            x: Side::Walls,
+            y: Side::Periodic,
+        },
+        depth: 3.0,
+        species: vec![
+            Species::unit(),
+            Species {
+                diameter: 1.2,
+                mass: 1.728,
+                inertia_factor: 0.5,
+            },
+        ],
+        composition: vec![0.5, 0.5],
+        ..VibratedLayer::default()
+    })
+    .unwrap();
+    let mut sim = Simulation::new(scene).unwrap();
+    sim.advance(12.0, u64::MAX).unwrap();
+    let snapshot = Snapshot::of(&sim);
+    let periodic = periodic_axes(&sim.scene().container);
+    assert_eq!(periodic, [false, true, false]);
+    let k = inertia_factors(sim.scene(), &snapshot).unwrap();
+    for (i, &s) in snapshot.species.iter().enumerate() {
+        assert_eq!(k[i], [0.4, 0.5][s as usize]);
+    }
+    assert!(k.contains(&0.5) && k.contains(&0.4));
+    let mut stray = snapshot.clone();
+    stray.species[3] = 2;
+    assert_invalid(inertia_factors(sim.scene(), &stray), "species[3]", "2");
+    let frame = Frame {
+        inertia_factors: Some(&k),
+        ..Frame::of(&snapshot, periodic)
+    };
+    let n = snapshot.n();
+    let [lx, ly, _] = snapshot.box_size;
+    println!(
+        "{n} grains at t = {}, phase {:.3}, plate at {:.4}",
+        snapshot.time, snapshot.phase, snapshot.plate_height
+    );
+
+    // Heights above the plate: the volume of every grain, and one slab holding them all with
+    // the rotational temperature summed by hand, I = K m σ²/4.
+    let dz = 0.25;
+    let mut s = SlabFields::new(SlabSpec {
+        height: Height::AbovePlate,
+        ..SlabSpec::heights(0.0, 400.0, dz)
+    })
+    .unwrap();
+    s.add(&frame).unwrap();
+    let volume: f64 = s
+        .bins()
+        .iter()
+        .map(|b| b.volume_fraction * lx * ly * dz)
+        .sum();
+    let grain_volume: f64 = snapshot
+        .diameters
+        .iter()
+        .map(|d| PI * d * d * d / 6.0)
+        .sum();
+    assert!(close(volume, grain_volume, 1e-12));
+    let mut whole = SlabFields::new(SlabSpec {
+        height: Height::AbovePlate,
+        ..SlabSpec::heights(0.0, 400.0, 400.0)
+    })
+    .unwrap();
+    whole.add(&frame).unwrap();
+    let w = snapshot.angular_velocities.as_ref().unwrap();
+    let rotational: f64 = (0..n)
+        .map(|i| {
+            let inertia = 0.25 * k[i] * snapshot.masses[i] * snapshot.diameters[i].powi(2);
+            inertia * (w[3 * i].powi(2) + w[3 * i + 1].powi(2) + w[3 * i + 2].powi(2))
+        })
+        .sum::<f64>()
+        / (3.0 * n as f64);
+    let b = whole.bin(0, 0);
+    println!(
+        "T = {:.4}, T_rot = {:.4}",
+        b.temperature, b.temperature_rotational
+    );
+    assert_eq!(b.grain_samples, n as u64);
+    assert!(close(b.temperature_rotational, rotational, 1e-12));
+
+    // The grid counts every grain and carries the total momentum.
+    let mut h = HorizontalFields::new(GridSpec {
+        height: Height::AbovePlate,
+        nx: 10,
+        ny: 1,
+        quantile: 0.0,
+    })
+    .unwrap();
+    h.add(&frame).unwrap();
+    let cells = h.cells();
+    assert_eq!(cells.iter().map(|c| c.number).sum::<f64>(), n as f64);
+    for a in 0..3 {
+        let total: f64 = (0..n)
+            .map(|i| snapshot.masses[i] * snapshot.velocities[3 * i + a])
+            .sum();
+        let grid: f64 = cells.iter().map(|c| c.momentum[a]).sum();
+        assert!((grid - total).abs() <= 1e-12 * (1.0 + total.abs()), "{a}");
+    }
+
+    // The histogram samples every grain in its slab.
+    let mut v = VelocityHistogram::new(VelocityHistogramSpec {
+        component: Component::Z,
+        height: Height::AbovePlate,
+        z0: 0.0,
+        z1: 3.0,
+        edges: (0..=16).map(|k| -4.0 + 0.5 * k as f64).collect(),
+        reference: Reference::Slab,
+    })
+    .unwrap();
+    v.add(&frame).unwrap();
+    let in_slab = (0..n)
+        .filter(|&i| {
+            let z = snapshot.positions[3 * i + 2] - snapshot.plate_height;
+            (0.0..3.0).contains(&z)
+        })
+        .count();
+    assert_eq!(v.total(), in_slab as u64);
+    println!("vertical velocity in [0, 3): {:?}", v.moments().unwrap());
+
+    // Pairs near the plate, against the brute-force enumeration.
+    let spec = PairSpec {
+        height: Height::AbovePlate,
+        slab: Some([0.0, 3.0]),
+        ..PairSpec::new(3.0, 0.25)
+    };
+    let mut p = PairCorrelation::new(spec).unwrap();
+    p.add(&frame).unwrap();
+    let exact = brute_force(&frame, &spec);
+    for (k, b) in p.bins().iter().enumerate() {
+        assert_eq!(b.pairs, exact.pairs[k], "bin {k}");
+        if b.pairs > 0 {
+            let tol = 1e-12 * exact.parallel_scale[k] / b.pairs as f64;
+            assert!((b.parallel - exact.parallel[k] / b.pairs as f64).abs() <= tol);
+        }
+    }
+    // Hard spheres of diameter 1σ and more: no pair in the bins below 0.75σ.
+    assert!(p.bins().iter().take(3).all(|b| b.pairs == 0));
 }

@@ -11,7 +11,7 @@
 use rayon::prelude::*;
 
 use crate::error::{check_range, Error, Result};
-use crate::observables::{check_count, map_chunks, Frame, Height, MAX_BINS};
+use crate::observables::{check_count, map_chunks, Frame, Height, CHUNK, MAX_BINS};
 
 /// The grid and the quantile that defines the layer's bottom and top.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,30 +143,33 @@ impl HorizontalFields {
         }
         let height = self.spec.height;
         let q = self.spec.quantile;
-        let per_cell: Vec<[f64; FIELDS]> = (0..cells)
-            .into_par_iter()
-            .map(|c| {
-                let grains = &order[start[c]..start[c + 1]];
-                let mut f = [0.0; FIELDS];
-                if grains.is_empty() {
-                    return f;
+        let fields = |c: usize| {
+            let grains = &order[start[c]..start[c + 1]];
+            let mut f = [0.0; FIELDS];
+            if grains.is_empty() {
+                return f;
+            }
+            let mut z: Vec<f64> = grains.iter().map(|&i| frame.height(i, height)).collect();
+            f[NUMBER] = grains.len() as f64;
+            f[HEIGHT] = z.iter().sum();
+            for &i in grains {
+                let p = frame.masses[i] * frame.velocity(i);
+                for a in 0..3 {
+                    f[MOMENTUM + a] += p[a];
                 }
-                let mut z: Vec<f64> = grains.iter().map(|&i| frame.height(i, height)).collect();
-                f[NUMBER] = grains.len() as f64;
-                f[HEIGHT] = z.iter().sum();
-                for &i in grains {
-                    let p = frame.masses[i] * frame.velocity(i);
-                    for a in 0..3 {
-                        f[MOMENTUM + a] += p[a];
-                    }
-                }
-                z.sort_by(f64::total_cmp);
-                f[BOTTOM] = quantile(&z, q);
-                f[TOP] = quantile(&z, 1.0 - q);
-                f[OCCUPIED] = 1.0;
-                f
-            })
-            .collect();
+            }
+            z.sort_by(f64::total_cmp);
+            f[BOTTOM] = quantile(&z, q);
+            f[TOP] = quantile(&z, 1.0 - q);
+            f[OCCUPIED] = 1.0;
+            f
+        };
+        // Each cell is summed on its own, so the order cells are visited in changes nothing.
+        let per_cell: Vec<[f64; FIELDS]> = if frame.n() > CHUNK {
+            (0..cells).into_par_iter().map(fields).collect()
+        } else {
+            (0..cells).map(fields).collect()
+        };
         for (s, f) in self.sums.chunks_exact_mut(FIELDS).zip(&per_cell) {
             for (x, y) in s.iter_mut().zip(f) {
                 *x += y;

@@ -3,8 +3,10 @@
 //! radial distribution and velocity correlations of pairs by separation ([`pair`]).
 //!
 //! Every analysis reads a [`Frame`], a borrowed view of one configuration, so it depends on
-//! nothing but the numbers. Each is an accumulator: `add` frames one at a time (samples, drive
-//! cycles) and read the averages at the end. Work over grains is split into chunks whose size
+//! nothing but the numbers: plain arrays (from numpy, or a file) or a [`Snapshot`] of a live
+//! run, with [`periodic_axes`] and [`inertia_factors`] taken from its scene. Each is an
+//! accumulator: `add` frames one at a time (samples, drive cycles) and read the averages at the
+//! end, as often as wanted. Work over grains is split into chunks whose size
 //! depends only on the input, which rayon runs in parallel and whose partial sums are merged in
 //! chunk order, so every result is bit-identical whatever the number of threads.
 //!
@@ -16,6 +18,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::error::{check_non_negative, check_positive, Error, Result};
+use crate::scene::{Container, Scene, Side, Vertical};
 use crate::snapshot::Snapshot;
 
 pub mod histogram;
@@ -62,7 +65,20 @@ pub struct Frame<'a> {
 
 impl<'a> Frame<'a> {
     /// A view of a snapshot. A snapshot carries no inertia factors: grains are taken as uniform
-    /// spheres; set `inertia_factors` to override.
+    /// spheres; set `inertia_factors` to override (from [`inertia_factors`] of the scene).
+    ///
+    /// ```
+    /// use granular_core::observables::{inertia_factors, periodic_axes, Frame};
+    /// use granular_core::{presets, Simulation, Snapshot};
+    /// let sim = Simulation::new(presets::elastic_gas(100, 0.2, 1).unwrap()).unwrap();
+    /// let snapshot = Snapshot::of(&sim);
+    /// let k = inertia_factors(sim.scene(), &snapshot).unwrap();
+    /// let frame = Frame {
+    ///     inertia_factors: Some(&k),
+    ///     ..Frame::of(&snapshot, periodic_axes(&sim.scene().container))
+    /// };
+    /// assert_eq!(frame.periodic, [true; 3]);
+    /// ```
     pub fn of(s: &'a Snapshot, periodic: [bool; 3]) -> Self {
         Frame {
             box_size: s.box_size,
@@ -198,6 +214,37 @@ impl<'a> Frame<'a> {
     }
 }
 
+/// Which axes of a container are periodic: a horizontal one unless it has walls (a cylinder
+/// has walls all round), the vertical one only without a plate.
+pub fn periodic_axes(container: &Container) -> [bool; 3] {
+    let horizontal = |side: Side| side == Side::Periodic && !container.is_cylinder();
+    [
+        horizontal(container.x),
+        horizontal(container.y),
+        container.z == Vertical::Periodic,
+    ]
+}
+
+/// K = 4I/(mσ²) of every grain of a snapshot, from the species of the scene it was taken in.
+pub fn inertia_factors(scene: &Scene, snapshot: &Snapshot) -> Result<Vec<f64>> {
+    snapshot
+        .species
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| match scene.species.get(k as usize) {
+            Some(species) => Ok(species.inertia_factor),
+            None => Err(Error::invalid(
+                format!("species[{i}]"),
+                k,
+                format!(
+                    "must name one of the scene's {} species",
+                    scene.species.len()
+                ),
+            )),
+        })
+        .collect()
+}
+
 /// The scale heights are measured on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Height {
@@ -236,16 +283,19 @@ fn row(flat: &[f64], i: usize) -> DVec3 {
 /// Runs `f` on consecutive ranges of `0..n`, in parallel, and returns the results in range
 /// order. Each range holds at least [`CHUNK`] items and at least `partial` (the length of the
 /// partial sums one range returns), so the partials never take much more memory than the input.
+/// A single range runs on the calling thread: handing it to the pool would cost more than it.
 pub(crate) fn map_chunks<T: Send>(
     n: usize,
     partial: usize,
     f: impl Fn(Range<usize>) -> T + Sync,
 ) -> Vec<T> {
     let len = CHUNK.max(partial);
-    (0..n.div_ceil(len))
-        .into_par_iter()
-        .map(|c| f(c * len..((c + 1) * len).min(n)))
-        .collect()
+    let range = |c: usize| c * len..((c + 1) * len).min(n);
+    match n.div_ceil(len) {
+        0 => Vec::new(),
+        1 => vec![f(range(0))],
+        chunks => (0..chunks).into_par_iter().map(|c| f(range(c))).collect(),
+    }
 }
 
 /// Adds `b` into `a` element by element.
