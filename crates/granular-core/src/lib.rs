@@ -16,6 +16,7 @@ pub mod cells;
 pub mod collision;
 pub mod engine;
 pub mod error;
+pub mod packing;
 pub mod plate;
 pub mod presets;
 pub mod queue;
