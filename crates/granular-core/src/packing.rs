@@ -13,13 +13,18 @@
 //! temperature is held at 1 by rescaling the velocities now and then, which removes the heat
 //! the growth puts in. A target beyond the jamming point is refused once the pressure shows
 //! that the grains will jam short of it. Units: σ (reference diameter) = 1.
+//!
+//! [`grow`] makes a [`Packing`]; [`Packing::into_scene`] (or [`dense_scene`] for both steps)
+//! turns it into a [`Scene`]: a dense gas in a periodic box, or a layer resting on a plate.
 
 use glam::DVec3;
 
-use crate::error::{check_positive, check_range, Error, Result};
+use crate::collision::Material;
+use crate::error::{check_non_negative, check_positive, check_range, Error, Result};
+use crate::plate::Drive;
 use crate::presets::split;
 use crate::rng::Rng;
-use crate::scene::{Species, MAX_GRAINS};
+use crate::scene::{Collapse, Container, Grains, Scene, Side, Species, Vertical, MAX_GRAINS};
 
 /// A box [0, L_x) × [0, L_y) × [0, L_z) to fill, lengths in σ. Axes that are not periodic have
 /// hard flat walls at 0 and L.
@@ -50,7 +55,8 @@ impl Region {
     }
 
     /// A layer on a floor: periodic across `lx` × `ly` (in σ), with walls at z = 0 and at the
-    /// height that the grains and the packing fraction fix.
+    /// height that the grains and the packing fraction fix. As a scene, the floor becomes the
+    /// plate and the ceiling is taken away.
     pub fn layer(lx: f64, ly: f64) -> Region {
         Region {
             size: [lx, ly, 1.0],
@@ -65,7 +71,8 @@ impl Region {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PackingRequest {
     pub n: usize,
-    /// The grains' diameters (and masses and inertia factors, checked but not used here).
+    /// The grains' diameters, and the masses and inertia factors a scene made from the
+    /// packing gives them.
     pub species: Vec<Species>,
     /// Number fraction of each species; they sum to 1. The counts are n times these, rounded
     /// by largest remainder ([`split`]).
@@ -75,7 +82,7 @@ pub struct PackingRequest {
     /// for ratio 4 with one percent large grains).
     pub packing_fraction: f64,
     pub region: Region,
-    /// Seed of the random start.
+    /// Seed of the random start (and of the velocities of a scene made from the packing).
     pub seed: u64,
 }
 
@@ -134,6 +141,8 @@ const MAX_EVENTS_PER_GRAIN: u64 = 5_000;
 const CLASS_SPREAD: f64 = 2.0;
 /// Shortest periodic length, in largest diameters (what a scene requires).
 const PERIODIC_MIN: f64 = 3.0;
+/// Mixes the seed into a stream of its own for a scene's velocities.
+const VELOCITY_STREAM: u64 = 0x7E10_C17E_5EED_0001;
 
 const NONE: u32 = u32::MAX;
 
@@ -147,6 +156,119 @@ pub fn grow(request: &PackingRequest) -> Result<Packing> {
     let mut packer = Packer::new(request, &plan)?;
     packer.run(request.packing_fraction)?;
     packer.finish(request, &plan)
+}
+
+/// What a packing becomes as a scene, besides its grains and container.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneOptions {
+    pub grain_grain: Material,
+    pub grain_wall: Material,
+    /// Granular temperature T = m⟨v_x²⟩ of the initial velocities (Maxwellian, total momentum
+    /// zero), in units of m g σ; 0 starts every grain at rest.
+    pub temperature: f64,
+}
+
+impl Default for SceneOptions {
+    /// Smooth elastic grains at T = 1: a dense hard-sphere gas.
+    fn default() -> Self {
+        SceneOptions {
+            grain_grain: Material::smooth_elastic(),
+            grain_wall: Material::smooth_elastic(),
+            temperature: 1.0,
+        }
+    }
+}
+
+impl SceneOptions {
+    /// Checks every field, naming it.
+    pub fn validate(&self) -> Result<()> {
+        self.grain_grain.validate("grain_grain")?;
+        self.grain_wall.validate("grain_wall")?;
+        check_non_negative("temperature", self.temperature)
+    }
+}
+
+impl Packing {
+    /// A scene of these grains in this region, validated.
+    ///
+    /// The horizontal axes keep their periodicity or walls. A periodic z makes a gas without
+    /// gravity; walls along z make a layer under gravity g = 1 on a still plate at z = 0 (the
+    /// lower wall) with no lid (the upper wall is dropped; `container.size[2]` keeps its height
+    /// as the neighbour grid's hint). Collapse protection is the default one.
+    pub fn into_scene(self, options: &SceneOptions) -> Result<Scene> {
+        options.validate()?;
+        let side = |a: usize| {
+            if self.periodic[a] {
+                Side::Periodic
+            } else {
+                Side::Walls
+            }
+        };
+        let (z, gravity, drive) = if self.periodic[2] {
+            (Vertical::Periodic, 0.0, None)
+        } else {
+            (Vertical::Plate { lid: None }, 1.0, Some(Drive::still()))
+        };
+        let masses: Vec<f64> = self
+            .grain_species
+            .iter()
+            .map(|&k| self.species[k as usize].mass)
+            .collect();
+        let velocities = thermal_velocities(&masses, options.temperature, self.seed);
+        let scene = Scene {
+            container: Container::new(self.size, side(0), side(1), z),
+            gravity,
+            drive,
+            species: self.species,
+            grain_grain: options.grain_grain,
+            grain_wall: options.grain_wall,
+            pair_materials: Vec::new(),
+            wall_materials: Vec::new(),
+            collapse: Collapse::default(),
+            schedule: Vec::new(),
+            heating: None,
+            seed: self.seed,
+            grains: Grains {
+                species: self.grain_species,
+                positions: self.positions,
+                velocities,
+                angular_velocities: None,
+            },
+        };
+        scene.validate()?;
+        Ok(scene)
+    }
+}
+
+/// [`grow`] then [`Packing::into_scene`], checking the options before the growth runs.
+pub fn dense_scene(request: &PackingRequest, options: &SceneOptions) -> Result<Scene> {
+    options.validate()?;
+    grow(request)?.into_scene(options)
+}
+
+/// Maxwellian velocities at temperature T for grains of these masses, total momentum zero and
+/// Σ m v² = 3NT exactly.
+fn thermal_velocities(masses: &[f64], temperature: f64, seed: u64) -> Vec<[f64; 3]> {
+    if temperature == 0.0 {
+        return vec![[0.0; 3]; masses.len()];
+    }
+    let mut rng = Rng::new(seed ^ VELOCITY_STREAM);
+    let mut v: Vec<DVec3> = masses
+        .iter()
+        .map(|&m| DVec3::new(rng.normal(), rng.normal(), rng.normal()) * (temperature / m).sqrt())
+        .collect();
+    let total_mass: f64 = masses.iter().sum();
+    let drift = v.iter().zip(masses).map(|(v, &m)| m * *v).sum::<DVec3>() / total_mass;
+    let mut twice_kinetic = 0.0;
+    for (v, &m) in v.iter_mut().zip(masses) {
+        *v -= drift;
+        twice_kinetic += m * v.length_squared();
+    }
+    if twice_kinetic > 0.0 {
+        let factor = (3.0 * masses.len() as f64 * temperature / twice_kinetic).sqrt();
+        v.iter_mut().for_each(|v| *v *= factor);
+    }
+    v.iter().map(|v| v.to_array()).collect()
 }
 
 /// The checked request: grains per species and the fitted region.
@@ -1149,5 +1271,21 @@ mod tests {
             heap.set(heap.top().0, f64::INFINITY);
         }
         assert_eq!(order, vec![4, 1, 3, 2, 0]);
+    }
+
+    #[test]
+    fn thermal_velocities_have_the_temperature_and_no_momentum() {
+        let masses = [1.0, 2.744, 1.0, 2.744, 1.0];
+        let v = thermal_velocities(&masses, 0.5, 3);
+        let mut momentum = DVec3::ZERO;
+        let mut twice_kinetic = 0.0;
+        for (v, m) in v.iter().zip(masses) {
+            let v = DVec3::from_array(*v);
+            momentum += m * v;
+            twice_kinetic += m * v.length_squared();
+        }
+        assert!(momentum.length() < 1e-14);
+        assert!((twice_kinetic - 3.0 * 5.0 * 0.5).abs() < 1e-13);
+        assert_eq!(thermal_velocities(&masses, 0.0, 3), vec![[0.0; 3]; 5]);
     }
 }

@@ -2,14 +2,16 @@
 //! half and half; ratio 4, one percent large), periodic and on a floor, and of one size in a
 //! box walled all round, checked against code of their own: overlaps pair by pair, φ from
 //! the grain volumes, the counts per species, bit-for-bit determinism, the Carnahan–Starling
-//! contact value of a dilute packing. Targets beyond jamming and bad requests are refused by
-//! name.
+//! contact value of a dilute packing, and runs of the scenes made from them. Targets beyond
+//! jamming and bad requests are refused by name.
 
 use std::f64::consts::PI;
 use std::time::Instant;
 
-use granular_core::packing::{grow, Packing, PackingRequest, Region, MAX_PACKING_FRACTION};
-use granular_core::{Error, Species};
+use granular_core::packing::{
+    dense_scene, grow, Packing, PackingRequest, Region, SceneOptions, MAX_PACKING_FRACTION,
+};
+use granular_core::{Error, Material, Simulation, Species};
 
 /// Uniform spheres of the reference grain's density: mass d³.
 fn species(diameters: &[f64]) -> Vec<Species> {
@@ -207,12 +209,65 @@ fn size_ratio_4_with_one_percent_large_reaches_0_65() {
     assert_eq!((count(&packing, 0), count(&packing, 1)), (2970, 30));
 }
 
+/// A layer grown between a floor and a ceiling becomes a scene on a still plate; under
+/// gravity it settles for a few thousand events without an overlap or a grain below the plate.
 #[test]
-fn one_size_in_a_layer_on_a_floor_reaches_0_6() {
+fn a_layer_on_a_floor_at_0_6_settles_on_a_plate() {
     let req = request(2000, &[1.0], &[1.0], 0.6, Region::layer(14.0, 14.0));
     let packing = check("one size, layer 14 × 14, φ = 0.6", &req);
     let height = 2000.0 * PI / 6.0 / (0.6 * 14.0 * 14.0);
     assert!((packing.size[2] - height).abs() <= 1e-12 * height);
+
+    let options = SceneOptions {
+        grain_grain: Material::seed_default(),
+        grain_wall: Material::seed_default(),
+        temperature: 0.0,
+    };
+    let scene = packing.clone().into_scene(&options).unwrap();
+    scene.validate().unwrap();
+    assert!(scene.has_plate() && scene.gravity == 1.0);
+    assert_eq!(scene.grains.positions, packing.positions);
+    assert!(scene.grains.velocities.iter().all(|v| *v == [0.0; 3]));
+    let mut sim = Simulation::new(scene).unwrap();
+    sim.advance(f64::INFINITY, 5000).unwrap();
+    assert!(sim.counters().pair_collisions > 1000);
+    let overlap = sim
+        .largest_overlap()
+        .0
+        .max(sim.diagnostics().largest_pair_overlap);
+    assert!(
+        overlap <= 1e-10,
+        "grains overlap by {overlap} after settling"
+    );
+    assert!(sim.largest_plate_overlap() <= 1e-10);
+}
+
+/// The dense packing as an elastic gas at T = 1: the engine takes it and runs a few thousand
+/// collisions without overlap, conserving the energy.
+#[test]
+fn a_dense_gas_runs_from_the_packing() {
+    let req = request(
+        1000,
+        &[1.0, 1.4],
+        &[0.5, 0.5],
+        0.62,
+        Region::periodic_cube(),
+    );
+    let scene = dense_scene(&req, &SceneOptions::default()).unwrap();
+    assert!(!scene.has_plate() && scene.gravity == 0.0);
+    let mut sim = Simulation::new(scene).unwrap();
+    let (energy, _) = sim.kinetic_energy();
+    assert!((energy - 1.5 * 1000.0).abs() < 1e-9 * energy);
+    sim.advance(f64::INFINITY, 20_000).unwrap();
+    assert!(sim.counters().pair_collisions > 10_000);
+    let (after, _) = sim.kinetic_energy();
+    assert!((after - energy).abs() < 1e-9 * energy, "{energy} → {after}");
+    assert!(sim.momentum().length() < 1e-9);
+    let overlap = sim
+        .largest_overlap()
+        .0
+        .max(sim.diagnostics().largest_pair_overlap);
+    assert!(overlap <= 1e-10, "grains overlap by {overlap}");
 }
 
 #[test]
@@ -415,5 +470,23 @@ fn bad_requests_are_refused_by_name() {
         }),
         "region.size[2]",
         "1.2",
+    );
+
+    let options = SceneOptions::default();
+    let with_options = |change: &dyn Fn(&mut SceneOptions)| {
+        let mut o = options;
+        change(&mut o);
+        dense_scene(&good, &o)
+    };
+    assert_names(with_options(&|o| o.temperature = -1.0), "temperature", "-1");
+    assert_names(
+        with_options(&|o| o.grain_grain.restitution = 1.5),
+        "grain_grain.restitution",
+        "1.5",
+    );
+    assert_names(
+        with_options(&|o| o.grain_wall.friction = f64::NAN),
+        "grain_wall.friction",
+        "NaN",
     );
 }
