@@ -17,6 +17,7 @@ pub mod collision;
 pub mod engine;
 pub mod error;
 pub mod observables;
+pub mod packing;
 pub mod plate;
 pub mod presets;
 pub mod queue;
