@@ -206,3 +206,187 @@ fn more_grains_than_a_scene_may_hold_are_refused_by_name() {
     assert_names(elastic_gas(200_000_000, 0.3, 1), "n", "200000000");
     assert_names(layer_with(|p| p.depth = 1e7), "depth", "10000000");
 }
+
+/// The scenes' own fields: mixtures, containers, drives, schedules, heating, materials.
+#[test]
+fn bad_mixture_container_drive_schedule_and_heating_fields_are_named() {
+    use granular_core::collision::Material;
+    use granular_core::plate::Modulation;
+    use granular_core::presets::{gamma_ramp, heated_gas, LayerContainer};
+    use granular_core::scene::{Change, PairMaterial, Setting, Shape, WallMaterial};
+    use granular_core::Species;
+
+    let glass = Species {
+        diameter: 4.0,
+        mass: 18.0,
+        inertia_factor: 0.4,
+    };
+    let mixture = |composition: Vec<f64>| {
+        layer_with(move |p| {
+            p.lx = 30.0;
+            p.ly = 30.0;
+            p.species = vec![Species::unit(), glass];
+            p.composition = composition.clone();
+        })
+    };
+    assert_names(mixture(vec![0.9]), "composition", "0.9");
+    assert_names(mixture(vec![0.9, -0.1]), "composition", "-0.1");
+    assert_names(mixture(vec![0.5, 0.6]), "composition", "1.1");
+    assert_names(
+        layer_with(|p| p.container = LayerContainer::Cylinder { diameter: -3.0 }),
+        "diameter",
+        "-3",
+    );
+    assert_names(
+        layer_with(|p| p.container = LayerContainer::Cylinder { diameter: f64::NAN }),
+        "diameter",
+        "NaN",
+    );
+    assert_names(
+        layer_with(|p| p.subharmonic = -0.01),
+        "subharmonic",
+        "-0.01",
+    );
+    assert_names(layer_with(|p| p.phase = f64::INFINITY), "phase", "inf");
+
+    let layer = layer_with(|_| {}).unwrap();
+    let with = |change: &dyn Fn(&mut Scene)| {
+        let mut s = layer.clone();
+        change(&mut s);
+        s.validate()
+    };
+    assert_names(
+        with(&|s| {
+            s.container.shape = Shape::Cylinder;
+            s.container.x = granular_core::Side::Walls;
+            s.container.y = granular_core::Side::Walls;
+            s.container.size[1] = 9.0;
+        }),
+        "container.shape",
+        "cylinder",
+    );
+    assert_names(
+        with(&|s| s.container.shape = Shape::Cylinder),
+        "container.shape",
+        "cylinder",
+    );
+    assert_names(
+        with(&|s| s.species[0].diameter = -1.0),
+        "species[0].diameter",
+        "-1",
+    );
+    assert_names(with(&|s| s.species[0].mass = 0.0), "species[0].mass", "0");
+    assert_names(
+        with(&|s| s.drive.as_mut().unwrap().subharmonic_amplitude = f64::NAN),
+        "drive.subharmonic_amplitude",
+        "NaN",
+    );
+    assert_names(
+        with(&|s| {
+            s.drive.as_mut().unwrap().modulation = Some(Modulation {
+                depth: 1.0,
+                frequency: 0.0,
+            })
+        }),
+        "drive.modulation.frequency",
+        "0",
+    );
+    assert_names(
+        with(&|s| {
+            s.pair_materials = vec![PairMaterial {
+                species: [0, 3],
+                material: Material::seed_default(),
+            }]
+        }),
+        "pair_materials[0].species[1]",
+        "3",
+    );
+    assert_names(
+        with(&|s| {
+            s.wall_materials = vec![WallMaterial {
+                species: 0,
+                material: Material {
+                    restitution: 1.5,
+                    ..Material::seed_default()
+                },
+            }]
+        }),
+        "wall_materials[0].material",
+        "1.5",
+    );
+    let change = |cycle: u64, phase: f64, set: Setting| Change { cycle, phase, set };
+    assert_names(
+        with(&|s| s.schedule = vec![change(3, 1.0, Setting::Gamma(3.0))]),
+        "schedule[0].phase",
+        "1",
+    );
+    assert_names(
+        with(&|s| {
+            s.schedule = vec![
+                change(5, 0.0, Setting::Gamma(3.0)),
+                change(4, 0.5, Setting::Gamma(2.0)),
+            ]
+        }),
+        "schedule[1].cycle",
+        "4.5",
+    );
+    assert_names(
+        with(&|s| s.schedule = vec![change(1, 0.0, Setting::Gamma(-1.0))]),
+        "schedule[0].set.gamma",
+        "-1",
+    );
+    assert_names(
+        with(&|s| s.schedule = vec![change(1, 0.0, Setting::Frequency(0.0))]),
+        "schedule[0].set.frequency",
+        "0",
+    );
+    assert_names(
+        with(&|s| s.schedule = vec![change(1, 0.0, Setting::PhaseShift(f64::NAN))]),
+        "schedule[0].set.phase_shift",
+        "NaN",
+    );
+    assert_names(
+        with(&|s| s.schedule = vec![change(1, 0.0, Setting::Restitution(1.2))]),
+        "schedule[0].set.restitution",
+        "1.2",
+    );
+    assert_names(
+        with(&|s| s.schedule = vec![change(1, 0.0, Setting::Friction(-0.5))]),
+        "schedule[0].set.friction",
+        "-0.5",
+    );
+    assert_names(gamma_ramp(3.5, 3.0, 0.0, 40, true), "step", "0");
+    assert_names(gamma_ramp(3.5, 3.0, 0.1, 0, true), "every_cycles", "0");
+    assert_names(gamma_ramp(-3.5, 3.0, 0.1, 40, true), "from", "-3.5");
+
+    let gas = heated_gas(200, 0.1, 0.8, 1).unwrap();
+    let heat = |change: &dyn Fn(&mut Scene)| {
+        let mut s = gas.clone();
+        change(&mut s);
+        s.validate()
+    };
+    assert_names(heat(&|s| s.gravity = 1.0), "gravity", "1");
+    assert_names(
+        heat(&|s| s.heating.as_mut().unwrap().strength = -2.0),
+        "heating.strength",
+        "-2",
+    );
+    assert_names(
+        heat(&|s| s.heating.as_mut().unwrap().kick_interval = Some(0.0)),
+        "heating.kick_interval",
+        "0",
+    );
+    assert_names(
+        heat(&|s| s.heating.as_mut().unwrap().pairs = 101),
+        "heating.pairs",
+        "101",
+    );
+    assert_names(heated_gas(200, 0.1, 1.0, 1), "restitution", "1");
+    assert_names(heated_gas(200, 0.1, 1.3, 1), "restitution", "1.3");
+    // A schedule needs a drive to be timed by.
+    assert_names(
+        heat(&|s| s.schedule = vec![change(1, 0.0, Setting::Friction(0.0))]),
+        "schedule",
+        "1 changes",
+    );
+}

@@ -295,3 +295,37 @@ fn case_6_a_random_packing_above_0_6() {
     );
     assert!(drift < 1e-10);
 }
+
+/// Hard case 8: 10⁸ events of an elastic gas at φ = 0.3. Collisions conserve energy and
+/// momentum exactly but for rounding, so the drift must stay at the rounding level (a
+/// random walk of 10⁸ steps of 10⁻¹⁶ is about 10⁻¹²); nothing may overlap.
+#[test]
+fn case_8_a_long_elastic_run_keeps_energy_momentum_and_no_overlap() {
+    let scene = granular_core::presets::elastic_gas(4000, 0.3, 8).unwrap();
+    let mut sim = Simulation::new(scene).unwrap();
+    let (e0, _) = sim.kinetic_energy();
+    let p_scale = (2.0 * e0 * 4000.0).sqrt();
+    let mut largest_overlap = 0.0f64;
+    for _ in 0..20 {
+        sim.advance(f64::INFINITY, 5_000_000).unwrap();
+        largest_overlap = largest_overlap.max(sim.largest_overlap().0);
+    }
+    let (e, _) = sim.kinetic_energy();
+    let c = sim.counters();
+    println!(
+        "{} events, {} collisions: relative energy drift {:.2e}, |P|/scale {:.2e}, overlap {largest_overlap:.1e}",
+        c.events,
+        c.pair_collisions,
+        (e - e0) / e0,
+        sim.momentum().length() / p_scale
+    );
+    assert_eq!(c.events, 100_000_000);
+    assert!(
+        ((e - e0) / e0).abs() <= 1e-10,
+        "energy drift {}",
+        (e - e0) / e0
+    );
+    assert!(sim.momentum().length() <= 1e-12 * p_scale);
+    assert!(largest_overlap <= 1e-10, "overlap {largest_overlap}");
+    assert!(sim.diagnostics().largest_pair_overlap <= 1e-10);
+}
