@@ -4,8 +4,9 @@
 //! `cargo bench -p granular-core` runs them; `cargo test --benches` runs each once.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
-use granular_core::presets::{elastic_gas, vibrated_layer, VibratedLayer};
+use granular_core::presets::{elastic_gas, heated_gas, vibrated_layer, VibratedLayer};
 use granular_core::Simulation;
+use granular_core::Species;
 
 const EVENTS: u64 = 200_000;
 
@@ -77,5 +78,67 @@ fn b3_quasi_2d_layer(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, b1_elastic_gas, b3_quasi_2d_layer);
+fn b2_heated_gas(c: &mut Criterion) {
+    for phi in [0.0429, 0.214] {
+        let sim = Simulation::new(heated_gas(16_000, phi, 0.5, 1).unwrap()).unwrap();
+        let sim = equilibrated(sim, 20 * 16_000);
+        // Heated: the energy figure is the change of T over the batch around its steady 1.
+        bench_scene(
+            c,
+            &format!("B2 heated gas e=0.5 N=16000 phi={phi}"),
+            sim,
+            kinetic,
+        );
+    }
+}
+
+fn b3_smooth_against_frictional(c: &mut Criterion) {
+    // The same layer with μ = 0: no angular velocities stored, no rotational work.
+    let smooth = VibratedLayer {
+        friction: 0.0,
+        ..VibratedLayer::default()
+    };
+    let sim = Simulation::new(vibrated_layer(&smooth).unwrap()).unwrap();
+    assert!(!sim.is_rough());
+    let sim = equilibrated(sim, 2_000_000);
+    bench_scene(c, "B3 quasi-2d layer smooth N=8900 gamma=3", sim, |s| {
+        kinetic(s) + s.potential_energy()
+    });
+}
+
+fn b5_bidisperse_layer(c: &mut Criterion) {
+    // The seed's chapter 3 mixture: bronze with 1% glass grains four times larger, 8 deep
+    // at Γ = 5.2, f* = 0.8 (its 69 Hz), in a 200σ × 12σ layer, with the small subharmonic
+    // (A₂ = 0.01 A, Δφ = π/2) that moves kinks.
+    let glass = Species {
+        diameter: 4.0,
+        mass: 64.0 * 2.5 / 8.9,
+        inertia_factor: 0.4,
+    };
+    let layer = VibratedLayer {
+        ly: 12.0,
+        depth: 8.0,
+        gamma: 5.2,
+        f_star: 0.8,
+        species: vec![Species::unit(), glass],
+        composition: vec![0.99, 0.01],
+        subharmonic: 0.01,
+        phase: std::f64::consts::FRAC_PI_2,
+        ..VibratedLayer::default()
+    };
+    let sim = Simulation::new(vibrated_layer(&layer).unwrap()).unwrap();
+    let sim = equilibrated(sim, 2_000_000);
+    bench_scene(c, "B5 bidisperse layer 1% ratio 4 gamma=5.2", sim, |s| {
+        kinetic(s) + s.potential_energy()
+    });
+}
+
+criterion_group!(
+    benches,
+    b1_elastic_gas,
+    b2_heated_gas,
+    b3_quasi_2d_layer,
+    b3_smooth_against_frictional,
+    b5_bidisperse_layer
+);
 criterion_main!(benches);

@@ -95,6 +95,71 @@ pub struct Diagnostics {
     pub largest_plate_jump: f64,
 }
 
+/// Momentum the grains have delivered to each boundary since the start, in grain mass ×
+/// σ/√(σ/g): the time integral of the force on it. Differences between two samples over the
+/// time between them give the mean force, over the wall's area the pressure.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct BoundaryMomentum {
+    pub plate: DVec3,
+    pub lid: DVec3,
+    /// Side walls by axis (x, y), low and high end.
+    pub walls: [[DVec3; 2]; 2],
+    pub cylinder: DVec3,
+}
+
+/// Which boundary a grain met.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Boundary {
+    Plate,
+    Lid,
+    Wall { axis: usize, upper: bool },
+    Cylinder,
+}
+
+impl BoundaryMomentum {
+    fn of(&mut self, boundary: Boundary) -> &mut DVec3 {
+        match boundary {
+            Boundary::Plate => &mut self.plate,
+            Boundary::Lid => &mut self.lid,
+            Boundary::Wall { axis, upper } => &mut self.walls[axis][upper as usize],
+            Boundary::Cylinder => &mut self.cylinder,
+        }
+    }
+}
+
+/// One grain–grain collision as it was just before it happened.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CollisionRecord {
+    /// Absolute time, in √(σ/g).
+    pub time: f64,
+    pub first: u32,
+    pub second: u32,
+    pub first_position: DVec3,
+    /// The second grain's position as the first sees it (the nearest periodic image).
+    pub second_position: DVec3,
+    pub first_velocity: DVec3,
+    pub second_velocity: DVec3,
+    /// Zero in a smooth scene.
+    pub first_angular_velocity: DVec3,
+    pub second_angular_velocity: DVec3,
+    /// Whether collapse protection made it elastic.
+    pub protected: bool,
+    /// Plate height and drive phase at that moment (0 without a plate).
+    pub plate_height: f64,
+    pub phase: f64,
+}
+
+/// The window over which collisions are recorded, and what has been recorded so far.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Recorder {
+    from: f64,
+    to: f64,
+    limit: usize,
+    records: Vec<CollisionRecord>,
+    /// Collisions in the window beyond `limit`, counted but not kept.
+    dropped: u64,
+}
+
 /// Why `advance` returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Progress {
@@ -260,6 +325,8 @@ pub struct Simulation {
     epoch_cycles: f64,
     counters: Counters,
     diagnostics: Diagnostics,
+    boundary_momentum: BoundaryMomentum,
+    recorder: Option<Recorder>,
     /// Σ (r_i − r_j)·J_i over every pair collision: the collisional part of the pressure.
     pair_virial: f64,
     rng: Rng,
@@ -369,6 +436,8 @@ impl Simulation {
             epoch_cycles: 0.0,
             counters: Counters::default(),
             diagnostics: Diagnostics::default(),
+            boundary_momentum: BoundaryMomentum::default(),
+            recorder: None,
             pair_virial: 0.0,
             rng: Rng::new(scene.seed ^ 0x6b69_636b_7365_6564),
             kicks,
@@ -472,7 +541,10 @@ impl Simulation {
     fn apply_change(&mut self, change: Change) {
         if let Some(drive) = self.changed_drive(&change) {
             let motion = self.plate.expect("a drive change needs a plate");
-            self.plate = Some(motion.with_drive(self.now, drive));
+            let changed = motion.with_drive(self.now, drive);
+            // The new clock keeps the angle modulo 2π; whole cycles move to the epoch count.
+            self.epoch_cycles += ((motion.angle(self.now) - changed.angle(self.now)) / TAU).round();
+            self.plate = Some(changed);
             self.scene.drive = Some(drive);
             self.update_rest_speed();
         }
@@ -549,6 +621,60 @@ impl Simulation {
 
     pub fn diagnostics(&self) -> Diagnostics {
         self.diagnostics
+    }
+
+    /// Absolute time at which the next scheduled change will be applied, if any.
+    pub fn next_change_time(&self) -> Option<f64> {
+        self.change_time
+            .is_finite()
+            .then_some(self.epoch + self.change_time)
+    }
+
+    /// Momentum delivered to the plate, lid and walls since the start.
+    pub fn boundary_momentum(&self) -> BoundaryMomentum {
+        self.boundary_momentum
+    }
+
+    /// Starts recording every grain–grain collision between absolute times `from` and `to`,
+    /// keeping at most `limit` (the rest are counted); replaces any earlier recording.
+    pub fn record_collisions(&mut self, from: f64, to: f64, limit: usize) -> Result<()> {
+        if !from.is_finite() {
+            return Err(Error::invalid("from", from, "must be a finite time"));
+        }
+        if to.is_nan() || to < from {
+            return Err(Error::invalid(
+                "to",
+                to,
+                format!("must be a time at or after from = {from}"),
+            ));
+        }
+        if limit == 0 || limit > 1 << 30 {
+            return Err(Error::invalid(
+                "limit",
+                limit,
+                "between 1 and 2^30 records (88 bytes each)",
+            ));
+        }
+        self.recorder = Some(Recorder {
+            from,
+            to,
+            limit,
+            records: Vec::new(),
+            dropped: 0,
+        });
+        Ok(())
+    }
+
+    /// The collisions recorded since the last call, and how many in the window were not
+    /// kept for want of room; recording goes on until its window ends.
+    pub fn take_collision_records(&mut self) -> (Vec<CollisionRecord>, u64) {
+        match &mut self.recorder {
+            Some(r) => (
+                std::mem::take(&mut r.records),
+                std::mem::take(&mut r.dropped),
+            ),
+            None => (Vec::new(), 0),
+        }
     }
 
     pub fn is_rough(&self) -> bool {
@@ -1179,6 +1305,33 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             sim.diagnostics.largest_pair_overlap = overlap;
         }
         let normal = dr / d;
+        if let Some(recorder) = &mut sim.recorder {
+            let time = sim.epoch + sim.now;
+            if time >= recorder.from && time <= recorder.to {
+                if recorder.records.len() < recorder.limit {
+                    let spin = |k: usize| g.angular_velocity.get(k).copied().unwrap_or(DVec3::ZERO);
+                    let (plate_height, phase) = sim
+                        .plate
+                        .map_or((0.0, 0.0), |m| (m.height(sim.now), m.phase(sim.now)));
+                    recorder.records.push(CollisionRecord {
+                        time,
+                        first: i as u32,
+                        second: j as u32,
+                        first_position: g.flight[i].position,
+                        second_position: g.flight[i].position - dr,
+                        first_velocity: g.flight[i].velocity,
+                        second_velocity: g.flight[j].velocity,
+                        first_angular_velocity: spin(i),
+                        second_angular_velocity: spin(j),
+                        protected: elastic,
+                        plate_height,
+                        phase,
+                    });
+                } else {
+                    recorder.dropped += 1;
+                }
+            }
+        }
         let (si, sj) = (g.species[i], g.species[j]);
         let material = self.sim.material(si, sj);
         let out = collide::<ROUGH>(normal, &self.body(i), &self.body(j), &material, elastic);
@@ -1201,7 +1354,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
     /// Collision with the infinite-mass wall moving at `wall_velocity`, normal pointing into
     /// the container.
-    fn collide_wall(&mut self, i: usize, normal: DVec3, wall_velocity: DVec3) {
+    fn collide_wall(&mut self, i: usize, normal: DVec3, wall_velocity: DVec3, boundary: Boundary) {
         let elastic = self.protected(i, None);
         let wall = ContactBody::wall(wall_velocity);
         let material = self.sim.wall_materials[self.sim.grains.species[i] as usize];
@@ -1209,6 +1362,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &mut *self.sim;
         let g = &mut sim.grains;
         g.flight[i].velocity += out.dv1;
+        *sim.boundary_momentum.of(boundary) -= out.dv1 / g.inv_mass[i];
         if ROUGH {
             g.angular_velocity[i] += out.dw1;
         }
@@ -1235,13 +1389,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             self.sim.diagnostics.largest_wall_overlap = -gap;
         }
         if approach < 0.0 {
-            self.collide_wall(i, DVec3::Z, DVec3::new(0.0, 0.0, up));
+            self.collide_wall(i, DVec3::Z, DVec3::new(0.0, 0.0, up), Boundary::Plate);
         }
         // Resting contact: a grain that would stay on the plate leaves it at the rest speed,
         // which bounds the number of contacts per unit time (the Zeno sequence of e(vn) does not).
         let sim = &mut *self.sim;
         let separation = sim.grains.flight[i].velocity.z - up;
         if sim.resting_lift && separation < rest {
+            sim.boundary_momentum.plate.z -=
+                (up + rest - sim.grains.flight[i].velocity.z) / sim.grains.inv_mass[i];
             sim.grains.flight[i].velocity.z = up + rest;
             sim.counters.resting_lifts += 1;
             if approach >= 0.0 {
@@ -1287,7 +1443,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut normal = DVec3::ZERO;
         normal[a] = if upper { -1.0 } else { 1.0 };
         let wall_velocity = self.side_wall_velocity(a);
-        self.collide_wall(i, normal, wall_velocity);
+        let boundary = if a == 2 {
+            Boundary::Lid
+        } else {
+            Boundary::Wall { axis: a, upper }
+        };
+        self.collide_wall(i, normal, wall_velocity, boundary);
         self.sim.counters.wall_collisions += 1;
         self.predict(i);
     }
@@ -1319,7 +1480,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             self.sim.diagnostics.largest_wall_overlap = depth;
         }
         let wall_velocity = self.side_wall_velocity(0);
-        self.collide_wall(i, -outward, wall_velocity);
+        self.collide_wall(i, -outward, wall_velocity, Boundary::Cylinder);
         self.sim.counters.wall_collisions += 1;
         self.predict(i);
     }
@@ -1343,7 +1504,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if -gap > self.sim.diagnostics.largest_wall_overlap {
             self.sim.diagnostics.largest_wall_overlap = -gap;
         }
-        self.collide_wall(i, -DVec3::Z, DVec3::new(0.0, 0.0, ul));
+        self.collide_wall(i, -DVec3::Z, DVec3::new(0.0, 0.0, ul), Boundary::Lid);
         self.sim.counters.wall_collisions += 1;
         self.predict(i);
     }

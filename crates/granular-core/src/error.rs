@@ -31,6 +31,10 @@ pub enum Error {
     /// Events repeat at one instant without end: grains are jammed.
     #[error("the run is stuck at t = {time}: {events} events without time advancing; grains are jammed (a row of touching grains pressed between walls or the plate?)")]
     Stalled { time: f64, events: u64 },
+    /// The caller stopped a run (e.g. on Ctrl-C); the simulation stands at that time and can
+    /// go on.
+    #[error("interrupted at t = {time}")]
+    Interrupted { time: f64 },
     /// A scene text that cannot be read.
     #[error("cannot read scene: {0}")]
     Format(String),

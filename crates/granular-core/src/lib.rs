@@ -22,11 +22,12 @@ pub mod plate;
 pub mod presets;
 pub mod queue;
 pub mod rng;
+pub mod sampling;
 pub mod scene;
 pub mod snapshot;
 
 pub use collision::{Material, RestitutionLaw};
-pub use engine::{Counters, Diagnostics, Progress, Simulation};
+pub use engine::{BoundaryMomentum, CollisionRecord, Counters, Diagnostics, Progress, Simulation};
 pub use error::{Error, Result};
 pub use plate::Drive;
 pub use scene::{Collapse, Container, Scene, Side, Species, Vertical};

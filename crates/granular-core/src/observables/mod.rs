@@ -21,11 +21,13 @@ use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::scene::{Container, Scene, Side, Vertical};
 use crate::snapshot::Snapshot;
 
+pub mod collisions;
 pub mod histogram;
 pub mod horizontal;
 pub mod pair;
 pub mod slab;
 
+pub use collisions::CollisionRates;
 pub use histogram::{Component, Moments, Reference, VelocityHistogram, VelocityHistogramSpec};
 pub use horizontal::{GridCell, GridSpec, HorizontalFields};
 pub use pair::{MeanVelocity, PairBin, PairCorrelation, PairSpec};

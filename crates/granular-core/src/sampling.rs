@@ -1,0 +1,195 @@
+//! Sampling a run on a schedule: strobed at drive phases, at fixed time intervals, or every
+//! so many events. The loop runs here, so a caller's observables are fed without a round trip
+//! per event.
+
+use serde::{Deserialize, Serialize};
+
+use crate::engine::{Progress, Simulation};
+use crate::error::{check_positive, Error, Result};
+
+/// When to take samples.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sampling {
+    /// At each of `phases` (fractions of a drive cycle in [0, 1); phase 0 is the plate at its
+    /// rest height moving up) of every `every`-th cycle counted from cycle 0. `every = 2`
+    /// strobes at f/2, as the seed does for its period-doubled patterns.
+    Strobe { every: u64, phases: Vec<f64> },
+    /// Every `interval` of time (√(σ/g)), from the time the run starts.
+    Interval { interval: f64 },
+    /// Every `events` events of any kind.
+    Events { events: u64 },
+}
+
+/// What the caller is handed while the run goes on.
+pub enum Step<'a> {
+    /// The simulation at a sampling instant.
+    Sample(&'a Simulation),
+    /// The simulation between samples, about every [`PROGRESS_EVENTS`] events: a chance to
+    /// report progress or to stop (by returning an error).
+    Progress(&'a Simulation),
+}
+
+/// Events between two [`Step::Progress`] calls.
+pub const PROGRESS_EVENTS: u64 = 1 << 20;
+
+impl Sampling {
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Sampling::Strobe { every, phases } => {
+                if *every == 0 {
+                    return Err(Error::invalid(
+                        "every",
+                        0,
+                        "at least 1 cycle between strobes",
+                    ));
+                }
+                if phases.is_empty() {
+                    return Err(Error::invalid("phases", "[]", "at least one phase"));
+                }
+                for (k, &phase) in phases.iter().enumerate() {
+                    if !(0.0..1.0).contains(&phase) {
+                        return Err(Error::invalid(format!("phases[{k}]"), phase, "in [0, 1)"));
+                    }
+                    if k > 0 && phase <= phases[k - 1] {
+                        return Err(Error::invalid(
+                            format!("phases[{k}]"),
+                            phase,
+                            format!("phases must increase (the one before is {})", phases[k - 1]),
+                        ));
+                    }
+                }
+                Ok(())
+            }
+            Sampling::Interval { interval } => check_positive("interval", *interval),
+            Sampling::Events { events } => {
+                if *events == 0 {
+                    return Err(Error::invalid(
+                        "events",
+                        0,
+                        "at least 1 event between samples",
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Runs `sim` to absolute time `until`, handing it to `on` at every sampling instant and now
+/// and then between. Returns the number of samples taken. An error from `on` stops the run
+/// there and is returned; the simulation stays usable.
+///
+/// A strobe instant is found from the drive's present frequency and approached again if a
+/// scheduled frequency change moved it; the sample's own phase (`sim.phase()`) is the one to
+/// trust.
+pub fn run_sampled(
+    sim: &mut Simulation,
+    until: f64,
+    sampling: &Sampling,
+    mut on: impl FnMut(Step<'_>) -> Result<()>,
+) -> Result<u64> {
+    sampling.validate()?;
+    if !until.is_finite() {
+        return Err(Error::invalid(
+            "until",
+            until,
+            "a sampled run needs a finite end time",
+        ));
+    }
+    let mut samples = 0;
+    match sampling {
+        Sampling::Events { events } => loop {
+            let target = sim.counters().events + events;
+            while sim.counters().events < target {
+                let left = target - sim.counters().events;
+                if sim.advance(until, left.min(PROGRESS_EVENTS))? == Progress::ReachedTime {
+                    return Ok(samples);
+                }
+                if sim.counters().events < target {
+                    on(Step::Progress(sim))?;
+                }
+            }
+            samples += 1;
+            on(Step::Sample(sim))?;
+        },
+        Sampling::Interval { interval } => {
+            let start = sim.time();
+            for k in 1u64.. {
+                let t = start + k as f64 * interval;
+                if t > until {
+                    break;
+                }
+                advance_to(sim, t, &mut on)?;
+                samples += 1;
+                on(Step::Sample(sim))?;
+            }
+        }
+        Sampling::Strobe { every, phases } => {
+            let Some(now) = sim.cycles() else {
+                return Err(Error::invalid(
+                    "sampling",
+                    "strobe",
+                    "strobing needs a driven plate; sample by interval instead",
+                ));
+            };
+            // The first strobe instant at or after now.
+            let mut round = (now / *every as f64).floor() as u64;
+            let mut k = phases
+                .iter()
+                .position(|&p| (round * every) as f64 + p >= now)
+                .unwrap_or_else(|| {
+                    round += 1;
+                    0
+                });
+            loop {
+                let target = (round * every) as f64 + phases[k];
+                loop {
+                    let cycles = sim.cycles().expect("the plate stays");
+                    let period = sim.drive().expect("the plate stays").period();
+                    let t = sim.time() + (target - cycles).max(0.0) * period;
+                    // A scheduled change on the way may alter the frequency: go to it first
+                    // and aim again from there.
+                    let change = sim.next_change_time().filter(|&c| c < t);
+                    if change.unwrap_or(t) > until {
+                        advance_to(sim, until, &mut on)?;
+                        return Ok(samples);
+                    }
+                    advance_to(sim, change.unwrap_or(t), &mut on)?;
+                    if change.is_none() || sim.cycles().expect("the plate stays") >= target - 1e-9 {
+                        break;
+                    }
+                }
+                samples += 1;
+                on(Step::Sample(sim))?;
+                // The next instant still ahead (a faster drive may have carried the run past
+                // some: those are skipped, not sampled twice).
+                let now = sim.cycles().expect("the plate stays");
+                loop {
+                    k += 1;
+                    if k == phases.len() {
+                        k = 0;
+                        round += 1;
+                    }
+                    if (round * every) as f64 + phases[k] > now + 1e-9 {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    advance_to(sim, until, &mut on)?;
+    Ok(samples)
+}
+
+/// Advances to absolute time `t` in chunks of events, calling `on` between chunks.
+fn advance_to(
+    sim: &mut Simulation,
+    t: f64,
+    on: &mut impl FnMut(Step<'_>) -> Result<()>,
+) -> Result<()> {
+    while sim.advance(t, PROGRESS_EVENTS)? == Progress::EventBudgetUsed {
+        on(Step::Progress(sim))?;
+    }
+    Ok(())
+}
