@@ -25,6 +25,8 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
 
+mod observables;
+
 create_exception!(
     granular._granular,
     SceneError,
@@ -1057,6 +1059,11 @@ fn _granular(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sonine_a2_cooling, m)?)?;
     m.add_function(wrap_pyfunction!(contact_value, m)?)?;
     m.add_function(wrap_pyfunction!(enskog_collision_frequency, m)?)?;
+    m.add_class::<observables::PyFrame>()?;
+    m.add_class::<observables::PySlabFields>()?;
+    m.add_class::<observables::PyHorizontalFields>()?;
+    m.add_class::<observables::PyVelocityHistogram>()?;
+    m.add_class::<observables::PyPairCorrelation>()?;
     m.add("SceneError", m.py().get_type::<SceneError>())?;
     m.add("RunError", m.py().get_type::<RunError>())?;
     Ok(())
