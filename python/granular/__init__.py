@@ -20,7 +20,8 @@ Scenes vary by builders that return new scenes: schedules (:class:`Change`,
     >>> ramped = mixture.with_schedule(gr.gamma_ramp(3.0, 4.0, 0.25, every_cycles=50))
 
 Measuring: ``granular.observables`` (fields by height and on a horizontal grid, scaled
-velocity histograms, pair correlations, all computed in the engine).
+velocity histograms, pair correlations, all computed in the engine) and
+:meth:`Scene.dense_packing` (dense gases and layers grown without overlap).
 
 Data: ``granular.dataset`` (the Parquet dataset a run writes: :class:`DatasetWriter`,
 :func:`read_dataset`), ``granular.export`` (LAMMPS dumps for OVITO, VTK files for
@@ -29,7 +30,7 @@ ParaView) and ``granular.units`` (SI and back, the drive's parametrizations).
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from . import dataset, export, observables, schedule, theory, units
+from . import dataset, export, observables, packing, schedule, theory, units
 from ._files import WriteError
 from ._granular import RunError, SceneError
 from .dataset import DatasetWriter, read_dataset
@@ -46,6 +47,6 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 
 __all__ = [
     "Scene", "Species", "Change", "gamma_ramp", "Simulation", "Snapshot", "SceneError", "RunError",
-    "WriteError", "DatasetWriter", "read_dataset", "Units", "dataset", "export", "observables",
+    "WriteError", "DatasetWriter", "read_dataset", "Units", "dataset", "export", "observables", "packing",
     "schedule", "theory", "units", "__version__",
 ]

@@ -161,7 +161,7 @@ class Scene:
     protection, schedule, heating, seed and initial grains.
 
     Build one with a preset (:meth:`elastic_gas`, :meth:`free_cooling`, :meth:`heated_gas`,
-    :meth:`vibrated_layer`) or read one with :meth:`from_toml` / :meth:`from_json`, then vary
+    :meth:`vibrated_layer`, :meth:`dense_packing`) or read one with :meth:`from_toml` / :meth:`from_json`, then vary
     it with the ``with_*`` builders, each of which returns a new scene. Every builder checks
     its arguments in the engine before anything runs and raises :class:`SceneError` (a
     ``ValueError``) naming the parameter and the value.
@@ -375,6 +375,69 @@ class Scene:
                       "composition": fractions}
         scene = cls(native, parameters)
         return scene if pos is None else scene._placed(pos, vel)
+
+    @classmethod
+    def dense_packing(
+        cls,
+        n: int,
+        packing_fraction: float,
+        *,
+        species: Any = None,
+        composition: Any = None,
+        container: str = "periodic",
+        lx: float | None = None,
+        ly: float | None = None,
+        temperature: float = 1.0,
+        restitution: float | None = None,
+        friction: float | None = None,
+        beta0: float | None = None,
+        grain_grain: Mapping | None = None,
+        grain_wall: Mapping | None = None,
+        seed: int = 1,
+    ) -> "Scene":
+        """A dense packing without overlap: a dense gas in a periodic cube, or a layer resting
+        on a still plate. Random placement stalls near φ ≈ 0.38, so grains placed at random
+        at a low φ are grown to their diameters in an elastic hard-sphere run
+        (Lubachevsky–Stillinger), which reaches φ above 0.6 (see :mod:`granular.packing`).
+
+        Parameters
+        ----------
+        n : number of grains.
+        packing_fraction : φ, the grains' volume over the container's, in (0, 0.70]; reached
+            up to round-off, the container being sized to it. Random packings jam at about
+            0.64 for one size, 0.645 for two sizes of ratio 1.4 half and half, 0.70 for ratio 4
+            with 1% large grains; a target beyond the jamming point is refused with a
+            SceneError naming ``packing_fraction`` (after at most a few thousand events per
+            grain). Walls jam grains lower: a layer 9σ thick near 0.62.
+        species, composition : the kinds of grain (:class:`Species` or dicts of their
+            arguments; default one species of reference grains, σ = 1, m = 1) and their
+            number fractions, summing to 1 (optional for one species).
+        container : "periodic", a periodic cube of side (n·⟨(π/6)σ³⟩/φ)^{1/3} without
+            gravity; or "layer", periodic across ``lx`` × ``ly`` (σ, each at least 3 largest
+            diameters) on a still plate at z = 0 under gravity g = 1, without a lid, grown
+            between the plate and a ceiling at the height φ fixes, which is then removed.
+        temperature : T = m⟨v_x²⟩ of the initial Maxwellian velocities (total momentum zero),
+            in m g σ; 0 starts every grain at rest, as a layer about to be shaken usually
+            wants.
+        restitution, friction, beta0 : one material for every contact, with a constant
+            restitution e ∈ [0, 1] (default 1), Coulomb friction μ ≥ 0 (default 0) and
+            tangential restitution β0 ∈ [−1, 1] (required with friction). The default is
+            elastic smooth hard spheres.
+        grain_grain, grain_wall : material dicts, as :meth:`with_materials` takes them, for
+            grain–grain and grain–wall (plate) contacts in full, in place of the shorthand.
+        seed : seed of the random start and of the velocities; the same seed gives the same
+            positions bit for bit.
+
+        The plate of a layer is still (Γ = 0, f = 1): shake it from the start with
+        ``scene.with_schedule([Change(0, frequency=f), Change(0, gamma=Γ)])``. Raises
+        SceneError naming the argument and the value.
+        """
+        from .packing import dense_packing
+
+        return dense_packing(n, packing_fraction, species=species, composition=composition,
+                             container=container, lx=lx, ly=ly, temperature=temperature,
+                             restitution=restitution, friction=friction, beta0=beta0,
+                             grain_grain=grain_grain, grain_wall=grain_wall, seed=seed)
 
     @staticmethod
     def _hand_grains(positions: Any, velocities: Any) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -26,6 +26,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
 
 mod observables;
+mod packing;
 
 create_exception!(
     granular._granular,
@@ -1064,6 +1065,7 @@ fn _granular(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<observables::PyHorizontalFields>()?;
     m.add_class::<observables::PyVelocityHistogram>()?;
     m.add_class::<observables::PyPairCorrelation>()?;
+    m.add_function(wrap_pyfunction!(packing::dense_packing, m)?)?;
     m.add("SceneError", m.py().get_type::<SceneError>())?;
     m.add("RunError", m.py().get_type::<RunError>())?;
     Ok(())
