@@ -41,8 +41,9 @@ pub struct Modulation {
     pub frequency: f64,
 }
 
+/// Only +0 is left out: a −0 is written, so that it reads back bit for bit.
 fn is_zero(x: &f64) -> bool {
-    *x == 0.0
+    x.to_bits() == 0
 }
 
 /// Gap below which a grain counts as touching the plate, in σ.
