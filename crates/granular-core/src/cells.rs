@@ -3,6 +3,7 @@
 //! linked lists (O(1) moves on a cell crossing).
 
 use glam::DVec3;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::scene::{Scene, Side, Vertical};
@@ -10,7 +11,7 @@ use crate::scene::{Scene, Side, Vertical};
 pub const NONE: u32 = u32::MAX;
 
 /// One axis of the grid.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct Axis {
     pub origin: f64,
     pub width: f64,
@@ -62,7 +63,7 @@ impl Axis {
 }
 
 /// Geometry of the grid, and which grains each cell holds.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Grid {
     pub axes: [Axis; 3],
     head: Vec<u32>,
@@ -276,6 +277,42 @@ impl Grid {
         let lo = [0, 1, 2].map(|a| self.axes[a].lower(k[a]));
         let hi = [0, 1, 2].map(|a| self.axes[a].upper(k[a]));
         (lo, hi)
+    }
+
+    /// Why this grid, as read back from a file, is not a grid whose cells hold exactly the
+    /// grains among `n` for which `member` holds, each once, if it is not.
+    pub(crate) fn check(
+        &self,
+        n: usize,
+        member: impl Fn(usize) -> bool,
+    ) -> std::result::Result<(), String> {
+        let cells = self.axes.iter().try_fold(1usize, |product, axis| {
+            (axis.count > 0)
+                .then(|| product.checked_mul(axis.count))
+                .flatten()
+        });
+        if cells != Some(self.head.len()) {
+            return Err("the cell grid's size does not match its axes".into());
+        }
+        if self.next.len() != n || self.prev.len() != n || self.cell_of.len() != n {
+            return Err(format!("the cell grid does not list {n} grains"));
+        }
+        let mut seen = vec![false; n];
+        for (c, &head) in self.head.iter().enumerate() {
+            let (mut before, mut j) = (NONE, head);
+            while j != NONE {
+                let i = j as usize;
+                if i >= n || seen[i] || self.cell_of[i] as usize != c || self.prev[i] != before {
+                    return Err(format!("the list of grains in cell {c} is broken"));
+                }
+                seen[i] = true;
+                (before, j) = (j, self.next[i]);
+            }
+        }
+        match (0..n).find(|&i| seen[i] != member(i)) {
+            Some(i) => Err(format!("grain {i} is not in the cells it belongs to")),
+            None => Ok(()),
+        }
     }
 
     /// Puts only the grains for which `member` holds in their cells.

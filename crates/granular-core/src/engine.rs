@@ -22,6 +22,8 @@ use crate::queue::EventQueue;
 use crate::rng::Rng;
 use crate::scene::{Change, Scene, Setting, Side, Vertical};
 
+mod checkpoint;
+
 /// Local time after which every stored time is shifted back, by whole drive periods, so that
 /// time keeps its precision over arbitrarily long runs.
 const REORIGIN_AFTER: f64 = 1024.0;
@@ -136,7 +138,7 @@ pub struct Grains {
 /// cell size, so a few large grains do not force large cells on many small ones. A grain
 /// searches its own grid's 27 cells and, in every other grid, the cells within its radius
 /// plus that grid's largest radius of its own cell.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct Levels {
     grids: Vec<Grid>,
     /// Largest radius in each grid.
@@ -193,7 +195,7 @@ impl Levels {
 }
 
 /// White-noise heating, as the engine runs it.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 struct Kicks {
     /// Time between kick times (all grains together), δt.
     interval: f64,
@@ -245,7 +247,7 @@ impl KickOrder {
 }
 
 /// A running simulation: the scene it started from and everything that has evolved since.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Simulation {
     scene: Scene,
     grains: Grains,

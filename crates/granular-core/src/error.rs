@@ -34,6 +34,10 @@ pub enum Error {
     /// A scene text that cannot be read.
     #[error("cannot read scene: {0}")]
     Format(String),
+    /// A checkpoint that cannot be written, or a file that is not one this build can go on
+    /// from (missing, truncated, corrupted, of another format version).
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint { path: String, reason: String },
 }
 
 impl Error {

@@ -2,7 +2,9 @@
 //! binary heap so that re-scheduling a grain is O(log N). Ties are broken by grain index,
 //! which keeps runs deterministic.
 
-#[derive(Debug, Clone, Copy)]
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 struct Entry {
     time: f64,
     grain: u32,
@@ -16,7 +18,7 @@ impl Entry {
 }
 
 /// Times are kept inside the heap entries, so a sift compares neighbouring memory only.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EventQueue {
     heap: Vec<Entry>,
     slot: Vec<u32>,
@@ -72,6 +74,30 @@ impl EventQueue {
         for e in &mut self.heap {
             e.time -= shift;
         }
+    }
+
+    /// Why this queue, as read back from a file, is not a heap over the grains with event
+    /// times `times`, if it is not.
+    pub(crate) fn check(&self, times: &[f64]) -> Result<(), String> {
+        let n = times.len();
+        if self.heap.len() != n || self.slot.len() != n {
+            return Err(format!(
+                "the event queue holds {} entries for {n} grains",
+                self.heap.len()
+            ));
+        }
+        for (k, e) in self.heap.iter().enumerate() {
+            let i = e.grain as usize;
+            if i >= n || self.slot[i] as usize != k || e.time.to_bits() != times[i].to_bits() {
+                return Err(format!(
+                    "queue entry {k} does not match the events of the grains"
+                ));
+            }
+            if k > 0 && e.before(&self.heap[(k - 1) / 2]) {
+                return Err(format!("queue entry {k} is out of heap order"));
+            }
+        }
+        Ok(())
     }
 
     fn sift_up(&mut self, mut k: usize) {
