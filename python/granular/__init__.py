@@ -28,7 +28,7 @@ from importlib.metadata import PackageNotFoundError, version as _version
 
 from . import dataset, export, schedule, theory, units
 from ._files import WriteError
-from ._granular import RunError, SceneError
+from ._granular import CheckpointError, RunError, SceneError
 from .dataset import DatasetWriter, read_dataset
 from .scene import Scene, Species
 from .schedule import Change, gamma_ramp
@@ -43,6 +43,6 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 
 __all__ = [
     "Scene", "Species", "Change", "gamma_ramp", "Simulation", "Snapshot", "SceneError", "RunError",
-    "WriteError", "DatasetWriter", "read_dataset", "Units", "dataset", "export", "schedule", "theory",
+    "CheckpointError", "WriteError", "DatasetWriter", "read_dataset", "Units", "dataset", "export", "schedule", "theory",
     "units", "__version__",
 ]

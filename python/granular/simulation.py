@@ -2,15 +2,18 @@
 
 Runs go in chunks of native calls that release the GIL; between chunks Python handles
 signals, so Ctrl-C raises KeyboardInterrupt between two events and leaves the simulation
-consistent: a later run continues the same trajectory.
+consistent: a later run continues the same trajectory. A checkpoint (:meth:`Simulation.save`,
+:meth:`Simulation.load`) continues it the same way in another process.
 
 Units: σ = 1, m = 1, g = 1 (times in √(σ/g), energies in m g σ).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import numbers
+import os
 from typing import Any
 
 from . import _granular
@@ -222,13 +225,65 @@ class Simulation:
 
     def snapshot(self) -> Snapshot:
         """A self-contained copy of the state now; taking it changes nothing in the run."""
+        return Snapshot._from_native(self._native.snapshot(), self._scene_text())
+
+    def _scene_text(self) -> str:
         if self._scene_json is None:
             self._scene_json = self._scene.to_json()
-        return Snapshot._from_native(self._native.snapshot(), self._scene_json)
+        return self._scene_json
+
+    # ----------------------------------------------------------------------------- checkpoints
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Writes a checkpoint to ``path``: everything the run needs to go on (grains as the
+        engine holds them, events, counters, diagnostics, random numbers, schedule position,
+        and the scene it started from), so that :meth:`load` continues it exactly as if it had
+        never stopped, bit for bit. Saving changes nothing in the run.
+
+        The file is written whole or not at all (a temporary file beside it, renamed into
+        place). Raises :class:`granular.CheckpointError` (an ``OSError``) naming the path and
+        the reason when it cannot be written.
+        """
+        # The engine's scene follows the schedule (its drive changes); the scene the run
+        # started from is stored beside it only where the two differ.
+        started = None if self._scene.native == self._native.scene() else self._scene_text()
+        note = json.dumps({"scene": started, "parameters": self._scene.parameters})
+        _granular.save_checkpoint(self._native, path, note)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Simulation":
+        """The simulation saved at ``path`` by :meth:`save`, ready to run on: it gives
+        exactly what the saved run would have given. A checkpoint written by the Rust engine
+        itself loads too (its :attr:`scene` is then the engine's, with the drive as the
+        schedule has left it).
+
+        Raises :class:`granular.CheckpointError` (an ``OSError``) naming the path and what is
+        wrong: missing, empty, truncated, corrupted, of another format version, or not a
+        checkpoint at all.
+        """
+        native, note = _granular.load_checkpoint(path)
+        saved = _saved_state(note)
+        started = saved.get("scene")
+        scene_native = _granular.Scene.from_json(started) if started else native.scene()
+        sim = cls.__new__(cls)
+        sim._native = native
+        sim._scene = Scene(scene_native, saved.get("parameters"))
+        sim._scene_json = started
+        return sim
 
     def __repr__(self) -> str:
         cycles = "" if self.cycles is None else f", cycles={self.cycles:.6g}"
         return f"Simulation(n={self.n}, time={self.time:.6g}{cycles}, events={self.counters['events']})"
+
+
+def _saved_state(note: str) -> dict:
+    """What :meth:`Simulation.save` stores beside the engine's state; nothing for a checkpoint
+    written without it."""
+    try:
+        saved = json.loads(note) if note else {}
+    except ValueError:
+        return {}
+    return saved if isinstance(saved, dict) else {}
 
 
 def _index(name: str, value: Any) -> int:

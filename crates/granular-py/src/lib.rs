@@ -3,7 +3,9 @@
 //! These bindings translate between Python and the engine; they compute nothing. Every
 //! rejection of user input comes from the core as a `granular_core::Error` and reaches Python
 //! as `SceneError` (a `ValueError`) carrying the core's message, which names the field and the
-//! value; a run that cannot go on (`Error::Stalled`) raises `RunError` (a `RuntimeError`).
+//! value; a run that cannot go on (`Error::Stalled`) raises `RunError` (a `RuntimeError`), and
+//! a checkpoint that cannot be written or read (`Error::Checkpoint`) raises `CheckpointError` (an
+//! `OSError`).
 //! What only the Python forms can get wrong (a container or a restitution law named by a
 //! string, a species index out of range) is rejected here, worded the same way. Nothing here
 //! panics on user input.
@@ -24,6 +26,8 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
+
+mod checkpoint;
 
 create_exception!(
     granular._granular,
@@ -46,6 +50,9 @@ create_exception!(
 fn core_error(e: granular_core::Error) -> PyErr {
     match e {
         granular_core::Error::Stalled { .. } => RunError::new_err(e.to_string()),
+        granular_core::Error::Checkpoint { .. } => {
+            checkpoint::CheckpointError::new_err(e.to_string())
+        }
         _ => SceneError::new_err(e.to_string()),
     }
 }
@@ -1059,5 +1066,6 @@ fn _granular(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(enskog_collision_frequency, m)?)?;
     m.add("SceneError", m.py().get_type::<SceneError>())?;
     m.add("RunError", m.py().get_type::<RunError>())?;
+    checkpoint::register(m)?;
     Ok(())
 }
