@@ -106,6 +106,57 @@ fn b3_smooth_against_frictional(c: &mut Criterion) {
     });
 }
 
+fn b3_sampling_cost(c: &mut Criterion) {
+    use granular_core::observables::{periodic_axes, Frame, Height, SlabFields, SlabSpec};
+    use granular_core::sampling::{run_sampled, Sampling, Step};
+    use granular_core::Snapshot;
+    // Two cycles of B3, bare and with slab fields strobed at four phases of every cycle.
+    let sim = Simulation::new(vibrated_layer(&VibratedLayer::default()).unwrap()).unwrap();
+    let sim = equilibrated(sim, 2_000_000);
+    let until = sim.time_after_cycles(2.0).unwrap();
+    let spec = SlabSpec {
+        height: Height::AbovePlate,
+        z_min: 0.0,
+        z_max: 30.0,
+        dz: 0.25,
+        n_phase: 4,
+    };
+    let periodic = periodic_axes(&sim.scene().container);
+    let mut group = c.benchmark_group("B3 sampling cost, 2 cycles");
+    group.sample_size(10);
+    group.bench_function("bare", |b| {
+        b.iter_batched(
+            || sim.clone(),
+            |mut s| {
+                s.advance(until, u64::MAX).unwrap();
+                s
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    group.bench_function("slab fields at 4 phases per cycle", |b| {
+        b.iter_batched(
+            || (sim.clone(), SlabFields::new(spec).unwrap()),
+            |(mut s, mut fields)| {
+                let strobe = Sampling::Strobe {
+                    every: 1,
+                    phases: vec![0.0, 0.25, 0.5, 0.75],
+                };
+                run_sampled(&mut s, until, &strobe, |step| {
+                    if let Step::Sample(now) = step {
+                        fields.add(&Frame::of(&Snapshot::of(now), periodic))?;
+                    }
+                    Ok(())
+                })
+                .unwrap();
+                (s, fields)
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    group.finish();
+}
+
 fn b5_bidisperse_layer(c: &mut Criterion) {
     // The seed's chapter 3 mixture: bronze with 1% glass grains four times larger, 8 deep
     // at Γ = 5.2, f* = 0.8 (its 69 Hz), in a 200σ × 12σ layer, with the small subharmonic
@@ -139,6 +190,7 @@ criterion_group!(
     b2_heated_gas,
     b3_quasi_2d_layer,
     b3_smooth_against_frictional,
+    b3_sampling_cost,
     b5_bidisperse_layer
 );
 criterion_main!(benches);
