@@ -1604,3 +1604,41 @@ fn every_observable_reads_a_snapshot_of_a_live_layer() {
     // Hard spheres of diameter 1σ and more: no pair in the bins below 0.75σ.
     assert!(p.bins().iter().take(3).all(|b| b.pairs == 0));
 }
+
+/// Running averages survive a round trip through bytes exactly, and go on averaging as if
+/// never stopped; bytes of another kind or cut short are refused.
+#[test]
+fn accumulators_round_trip_through_bytes_and_go_on_exactly() {
+    use granular_core::observables::{from_bytes, to_bytes};
+    let mut sim =
+        Simulation::new(granular_core::presets::elastic_gas(400, 0.2, 3).unwrap()).unwrap();
+    let periodic = periodic_axes(&sim.scene().container);
+    let side = sim.scene().container.size[2];
+    let mut slabs = SlabFields::new(SlabSpec::heights(0.0, side, side / 7.0)).unwrap();
+    let mut pairs = PairCorrelation::new(PairSpec::new(3.0, 0.1)).unwrap();
+    let mut frames = Vec::new();
+    for k in 1..=4 {
+        sim.advance(k as f64, u64::MAX).unwrap();
+        frames.push(Snapshot::of(&sim));
+    }
+    for f in &frames[..2] {
+        slabs.add(&Frame::of(f, periodic)).unwrap();
+        pairs.add(&Frame::of(f, periodic)).unwrap();
+    }
+    let mut slabs_again: SlabFields = from_bytes(&to_bytes(&slabs).unwrap()).unwrap();
+    let mut pairs_again: PairCorrelation = from_bytes(&to_bytes(&pairs).unwrap()).unwrap();
+    for f in &frames[2..] {
+        for (a, b) in [(&mut slabs, &mut slabs_again)] {
+            a.add(&Frame::of(f, periodic)).unwrap();
+            b.add(&Frame::of(f, periodic)).unwrap();
+        }
+        pairs.add(&Frame::of(f, periodic)).unwrap();
+        pairs_again.add(&Frame::of(f, periodic)).unwrap();
+    }
+    assert_eq!(slabs, slabs_again);
+    assert_eq!(pairs, pairs_again);
+    let bytes = to_bytes(&slabs).unwrap();
+    assert!(from_bytes::<PairCorrelation>(&bytes).is_err());
+    let err = from_bytes::<SlabFields>(&bytes[..bytes.len() / 2]).unwrap_err();
+    assert!(err.to_string().contains("accumulator"), "{err}");
+}

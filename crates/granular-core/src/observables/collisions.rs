@@ -4,11 +4,12 @@
 use crate::engine::CollisionRecord;
 use crate::error::{check_positive, Error, Result};
 use crate::observables::{Height, SlabFields, SlabSpec};
+use serde::{Deserialize, Serialize};
 
 /// Collision counts in the bins of a [`SlabSpec`]: each collision counts once for each of its
 /// two grains, in the bin of that grain's centre (above the plate as it stood then, for
 /// [`Height::AbovePlate`]) and of the drive phase at that moment.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CollisionRates {
     spec: SlabSpec,
     n_z: usize,

@@ -14,13 +14,14 @@
 //!
 //! [`SlabFields`]: crate::observables::SlabFields
 
+use serde::{Deserialize, Serialize};
 use std::str::FromStr;
 
 use crate::error::{check_positive, Error, Result};
 use crate::observables::{check_interval, map_chunks, Frame, Height, MAX_BINS};
 
 /// Which velocity component is histogrammed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Component {
     X,
     Y,
@@ -78,7 +79,7 @@ impl FromStr for Component {
 }
 
 /// What velocities are measured from and scaled by.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Reference {
     /// The mass-weighted mean velocity and the component temperature of the slab's grains in
     /// each frame; frames with no grain or zero temperature in the slab are skipped.
@@ -91,7 +92,7 @@ pub enum Reference {
 }
 
 /// Which grains, which component, which bins.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VelocityHistogramSpec {
     pub component: Component,
     pub height: Height,
@@ -174,7 +175,7 @@ impl Moments {
 }
 
 /// Accumulates a scaled velocity histogram and its moments over frames.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VelocityHistogram {
     spec: VelocityHistogramSpec,
     /// Counts per bin, then below the first edge, then at or above the last.

@@ -9,12 +9,13 @@
 //! in which the cell holds at least one grain.
 
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{check_range, Error, Result};
 use crate::observables::{check_count, map_chunks, Frame, Height, CHUNK, MAX_BINS};
 
 /// The grid and the quantile that defines the layer's bottom and top.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GridSpec {
     pub height: Height,
     /// Cells along x and y, each spanning the box: cell (ix, iy) covers
@@ -59,7 +60,7 @@ const OCCUPIED: usize = 7;
 const FIELDS: usize = 8;
 
 /// Accumulates grid fields over frames.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HorizontalFields {
     spec: GridSpec,
     /// Horizontal box lengths of the first frame; later frames must match.

@@ -12,6 +12,7 @@
 //!
 //! Units: σ = 1, m = 1, g = 1; temperatures are energies (m·velocity²).
 
+use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 use glam::DVec3;
@@ -248,7 +249,7 @@ pub fn inertia_factors(scene: &Scene, snapshot: &Snapshot) -> Result<Vec<f64>> {
 }
 
 /// The scale heights are measured on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Height {
     /// z as stored.
     Absolute,
@@ -346,4 +347,24 @@ pub(crate) fn check_interval(field: &str, lo_name: &str, lo: f64, hi: f64) -> Re
         ));
     }
     Ok(())
+}
+
+/// An accumulator's whole state as bytes (CBOR, every f64 exact), so running averages can be
+/// kept with a checkpoint and a resumed run goes on averaging exactly where it stopped.
+pub fn to_bytes<T: Serialize>(accumulator: &T) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    ciborium::into_writer(accumulator, &mut bytes)
+        .map_err(|e| Error::invalid("accumulator", "state", format!("cannot be encoded: {e}")))?;
+    Ok(bytes)
+}
+
+/// The accumulator [`to_bytes`] wrote; refuses bytes that are not one.
+pub fn from_bytes<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T> {
+    ciborium::from_reader(bytes).map_err(|e| {
+        Error::invalid(
+            "accumulator",
+            format!("{} bytes", bytes.len()),
+            format!("not a saved accumulator of this kind: {e}"),
+        )
+    })
 }

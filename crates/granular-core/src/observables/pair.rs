@@ -33,12 +33,13 @@
 //! [`SlabFields`]: crate::observables::SlabFields
 
 use glam::DVec3;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{check_positive, Error, Result};
 use crate::observables::{add_into, bin_count, check_interval, map_chunks, Frame, Height};
 
 /// What the fluctuation velocities are measured from.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum MeanVelocity {
     /// The mass-weighted mean velocity of the sampled grains in each frame.
     Frame,
@@ -47,7 +48,7 @@ pub enum MeanVelocity {
 }
 
 /// Which pairs are counted, and the distance bins.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PairSpec {
     /// Largest separation counted, in σ: at most half the box length on a periodic axis (so
     /// that the minimum image is the only image within reach) and at most the length of a
@@ -116,7 +117,7 @@ const FIELDS: usize = 6;
 const CELLS_PER_GRAIN: usize = 4;
 
 /// Accumulates pair statistics over frames.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PairCorrelation {
     spec: PairSpec,
     n_bins: usize,

@@ -22,9 +22,10 @@ use crate::observables::{
     add_into, bin_count, check_count, check_interval, check_phase, map_chunks, MAX_BINS,
 };
 use crate::observables::{Frame, Height};
+use serde::{Deserialize, Serialize};
 
 /// Where the slabs lie and how finely the drive phase is resolved.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SlabSpec {
     pub height: Height,
     /// The range [z_min, z_max), cut into bins of width dz; the last bin ends at
@@ -90,7 +91,7 @@ const NU: usize = 10;
 const FIELDS: usize = 11;
 
 /// Accumulates slab fields over frames.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SlabFields {
     spec: SlabSpec,
     n_z: usize,
