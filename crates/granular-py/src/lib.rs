@@ -25,6 +25,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
 
+mod measure;
 mod observables;
 mod packing;
 
@@ -1066,6 +1067,11 @@ fn _granular(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<observables::PyVelocityHistogram>()?;
     m.add_class::<observables::PyPairCorrelation>()?;
     m.add_function(wrap_pyfunction!(packing::dense_packing, m)?)?;
+    m.add_function(wrap_pyfunction!(measure::run_sampled, m)?)?;
+    m.add_function(wrap_pyfunction!(measure::record_collisions, m)?)?;
+    m.add_function(wrap_pyfunction!(measure::take_collision_records, m)?)?;
+    m.add_function(wrap_pyfunction!(measure::boundary_momentum, m)?)?;
+    m.add_class::<measure::PyCollisionRates>()?;
     m.add("SceneError", m.py().get_type::<SceneError>())?;
     m.add("RunError", m.py().get_type::<RunError>())?;
     Ok(())

@@ -3,9 +3,10 @@
 //! `SlabFields`, `HorizontalFields`, `VelocityHistogram` and `PairCorrelation`.
 //!
 //! The accumulators compute in the core, without the GIL; their read-outs come back as dicts
-//! of numpy arrays, shaped by bin. A core error names the field as the core spells it, and the
-//! few core names that the Python arguments spell otherwise are translated before it is
-//! raised.
+//! of numpy arrays, shaped by bin. A sampled run (`crate::measure`) feeds them through
+//! [`Accumulate`], without a Python call per sample. A core error names the field as the core
+//! spells it, and the few core names that the Python arguments spell otherwise are translated
+//! before it is raised.
 //!
 //! Units: σ = 1, m = 1, g = 1; velocities in √(gσ), temperatures in m g σ.
 
@@ -46,7 +47,7 @@ pub(crate) fn renamed(e: Error, names: &[(&str, &str)]) -> PyErr {
 type Field<T> = (&'static str, fn(&T) -> f64);
 
 /// The height scale from its Python name.
-fn height_from(name: &str) -> PyResult<Height> {
+pub(crate) fn height_from(name: &str) -> PyResult<Height> {
     match name {
         "above_plate" => Ok(Height::AbovePlate),
         "absolute" => Ok(Height::Absolute),
@@ -75,11 +76,11 @@ fn vector<T: Element + Copy>(array: &PyReadonlyArray1<'_, T>) -> Vec<T> {
     array.as_array().iter().copied().collect()
 }
 
-fn array1<'py, T: Element>(py: Python<'py>, values: Vec<T>) -> Bound<'py, PyAny> {
+pub(crate) fn array1<'py, T: Element>(py: Python<'py>, values: Vec<T>) -> Bound<'py, PyAny> {
     Array1::from_vec(values).into_pyarray(py).into_any()
 }
 
-fn array2<'py, T: Element>(
+pub(crate) fn array2<'py, T: Element>(
     py: Python<'py>,
     shape: (usize, usize),
     values: Vec<T>,
@@ -109,12 +110,33 @@ pub struct PyFrame {
 }
 
 impl PyFrame {
-    fn view(&self) -> Frame<'_> {
+    /// The state of a simulation now, with the periodic axes and inertia factors of its scene.
+    pub(crate) fn of(sim: &granular_core::Simulation) -> Result<Self, Error> {
+        let snapshot = Snapshot::of(sim);
+        let k = inertia_factors(sim.scene(), &snapshot)?;
+        Ok(PyFrame {
+            periodic: periodic_axes(&sim.scene().container),
+            inertia_factors: Some(k),
+            snapshot,
+        })
+    }
+
+    pub(crate) fn view(&self) -> Frame<'_> {
         Frame {
             inertia_factors: self.inertia_factors.as_deref(),
             ..Frame::of(&self.snapshot, self.periodic)
         }
     }
+
+    /// The snapshot the frame was copied from.
+    pub(crate) fn into_snapshot(self) -> Snapshot {
+        self.snapshot
+    }
+}
+
+/// An accumulator of frames, as `add` and the sampled run feed it (without the GIL).
+pub(crate) trait Accumulate: Send {
+    fn add_frame(&mut self, frame: &Frame<'_>) -> PyResult<()>;
 }
 
 #[pymethods]
@@ -122,14 +144,7 @@ impl PyFrame {
     /// The state of a simulation now, with the periodic axes and inertia factors of its scene.
     #[staticmethod]
     fn of_simulation(simulation: PyRef<'_, PySimulation>) -> PyResult<Self> {
-        let sim = &simulation.inner;
-        let snapshot = Snapshot::of(sim);
-        let k = inertia_factors(sim.scene(), &snapshot).map_err(core_error)?;
-        Ok(PyFrame {
-            periodic: periodic_axes(&sim.scene().container),
-            inertia_factors: Some(k),
-            snapshot,
-        })
+        PyFrame::of(&simulation.inner).map_err(core_error)
     }
 
     /// A snapshot's arrays (positions etc. (n, 3) in σ and √(gσ)). The periodic axes are
@@ -213,11 +228,17 @@ impl PyFrame {
 /// Fields by height and drive phase: ν, mean velocity and temperatures in slabs.
 #[pyclass(name = "SlabFields", module = "granular._granular")]
 pub struct PySlabFields {
-    inner: SlabFields,
+    pub(crate) inner: SlabFields,
 }
 
 /// Python spells the core's `n_phase` as `phase_bins`.
-const SLAB_NAMES: &[(&str, &str)] = &[("n_phase", "phase_bins")];
+pub(crate) const SLAB_NAMES: &[(&str, &str)] = &[("n_phase", "phase_bins")];
+
+impl Accumulate for PySlabFields {
+    fn add_frame(&mut self, frame: &Frame<'_>) -> PyResult<()> {
+        self.inner.add(frame).map_err(|e| renamed(e, SLAB_NAMES))
+    }
+}
 
 #[pymethods]
 impl PySlabFields {
@@ -238,9 +259,7 @@ impl PySlabFields {
 
     /// Adds a frame to the phase bin of its drive phase, without the GIL.
     fn add(&mut self, py: Python<'_>, frame: &PyFrame) -> PyResult<()> {
-        let inner = &mut self.inner;
-        py.detach(|| inner.add(&frame.view()))
-            .map_err(|e| renamed(e, SLAB_NAMES))
+        py.detach(|| self.add_frame(&frame.view()))
     }
 
     #[getter]
@@ -310,6 +329,12 @@ pub struct PyHorizontalFields {
     inner: HorizontalFields,
 }
 
+impl Accumulate for PyHorizontalFields {
+    fn add_frame(&mut self, frame: &Frame<'_>) -> PyResult<()> {
+        self.inner.add(frame).map_err(core_error)
+    }
+}
+
 #[pymethods]
 impl PyHorizontalFields {
     #[new]
@@ -328,8 +353,7 @@ impl PyHorizontalFields {
 
     /// Adds a frame, without the GIL.
     fn add(&mut self, py: Python<'_>, frame: &PyFrame) -> PyResult<()> {
-        let inner = &mut self.inner;
-        py.detach(|| inner.add(&frame.view())).map_err(core_error)
+        py.detach(|| self.add_frame(&frame.view()))
     }
 
     #[getter]
@@ -381,6 +405,12 @@ pub struct PyVelocityHistogram {
     inner: VelocityHistogram,
 }
 
+impl Accumulate for PyVelocityHistogram {
+    fn add_frame(&mut self, frame: &Frame<'_>) -> PyResult<()> {
+        self.inner.add(frame).map_err(core_error)
+    }
+}
+
 #[pymethods]
 impl PyVelocityHistogram {
     /// Without `temperature` the reference is the slab's own mean velocity and component
@@ -429,8 +459,7 @@ impl PyVelocityHistogram {
 
     /// Adds the grains of a frame whose centre lies in the slab, without the GIL.
     fn add(&mut self, py: Python<'_>, frame: &PyFrame) -> PyResult<()> {
-        let inner = &mut self.inner;
-        py.detach(|| inner.add(&frame.view())).map_err(core_error)
+        py.detach(|| self.add_frame(&frame.view()))
     }
 
     /// "x", "y", "z" or "horizontal".
@@ -514,6 +543,12 @@ pub struct PyPairCorrelation {
     inner: PairCorrelation,
 }
 
+impl Accumulate for PyPairCorrelation {
+    fn add_frame(&mut self, frame: &Frame<'_>) -> PyResult<()> {
+        self.inner.add(frame).map_err(core_error)
+    }
+}
+
 #[pymethods]
 impl PyPairCorrelation {
     /// Without `mean`, fluctuations are measured from the sampled grains' mean velocity in
@@ -543,8 +578,7 @@ impl PyPairCorrelation {
 
     /// Adds the pairs of a frame, without the GIL.
     fn add(&mut self, py: Python<'_>, frame: &PyFrame) -> PyResult<()> {
-        let inner = &mut self.inner;
-        py.detach(|| inner.add(&frame.view())).map_err(core_error)
+        py.detach(|| self.add_frame(&frame.view()))
     }
 
     #[getter]
