@@ -1,7 +1,8 @@
 """Observables of a run, computed in the engine: fields by height (:class:`SlabFields`), fields
 on a horizontal grid (:class:`HorizontalFields`), histograms of a velocity component scaled by
-the local temperature (:class:`VelocityHistogram`) and pair statistics by separation
-(:class:`PairCorrelation`).
+the local temperature (:class:`VelocityHistogram`), pair statistics by separation
+(:class:`PairCorrelation`) and collision rates by height and drive phase
+(:class:`CollisionRates`, from the collision record).
 
 Each is an accumulator: build it with its bins, ``add`` frames one at a time — a
 :class:`granular.Simulation` (its state now), a :class:`granular.Snapshot`, or the dict of
@@ -15,6 +16,10 @@ the number of threads.
     ...     sim.run(cycles=0.125)
     ...     slabs.add(sim)
     >>> slabs.temperature            # (8, 40): by drive phase, then by height
+
+or, the same numbers without a Python call per sample, strobed by the engine:
+
+    >>> sim.sample(slabs, cycles=100, phases=[k / 8 for k in range(8)])
 
 A frame's periodic axes (minimum images, wrapping) and the grains' inertia factors
 K = 4I/(mσ²) come from its scene: a simulation's, or the one a snapshot carries. A snapshot
@@ -34,6 +39,7 @@ m√(gσ), temperatures (energies) in m g σ.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import fields as _dataclass_fields
 from typing import Any
@@ -46,7 +52,7 @@ from ._granular import SceneError
 from .simulation import Simulation
 from .snapshot import Snapshot
 
-__all__ = ["SlabFields", "HorizontalFields", "VelocityHistogram", "PairCorrelation"]
+__all__ = ["SlabFields", "HorizontalFields", "VelocityHistogram", "PairCorrelation", "CollisionRates"]
 
 #: The height scales.
 HEIGHTS = ("above_plate", "absolute")
@@ -657,3 +663,147 @@ class PairCorrelation(_Accumulator):
         s = self._spec
         return (f"PairCorrelation(r_max={s['r_max']!r}, dr={s['dr']!r}, slab={s['slab']!r}, "
                 f"height={s['height']!r}, frames={self.frames})")
+
+
+class CollisionRates:
+    """Grain–grain collisions per grain per cycle by height and drive phase (the seed's eq. 6.4
+    and fig. 6.4), from the collision record of a window and the slab fields of the same
+    window.
+
+    Each collision counts once for each of its two grains, in the bin of that grain's centre
+    at contact (its height above the plate as it stood then, for ``height="above_plate"``)
+    and of the drive phase then. Dividing a bin's count by the mean number of grains in it,
+    :attr:`SlabFields.number`, and by the window's length gives the rate per grain:
+
+        >>> slabs = obs.SlabFields(dz=0.5, z_max=20, phase_bins=8)
+        >>> rates = obs.CollisionRates(dz=0.5, z_max=20, phase_bins=8)
+        >>> t0 = sim.time
+        >>> sim.record_collisions(t0, sim.time_after_cycles(50))
+        >>> sim.sample(slabs, cycles=50, phases=[(k + 0.5) / 8 for k in range(8)])
+        >>> rates.add(sim)                            # takes the record
+        >>> rates.per_grain_per_cycle(slabs, 50)      # (8, 40)
+
+    Parameters are those of :class:`SlabFields`, and the two must be binned alike.
+    """
+
+    __slots__ = ("_native", "_spec", "_dropped", "_edges")
+
+    def __init__(self, *, dz: float, z_max: float, z_min: float = 0.0, phase_bins: int = 1,
+                 height: str = "above_plate"):
+        self._native = _granular.CollisionRates(
+            dz=_float("dz", dz), z_min=_float("z_min", z_min), z_max=_float("z_max", z_max),
+            phase_bins=_int("phase_bins", phase_bins, 0, 2**63 - 1), height=_height(height))
+        self._spec = {"dz": float(dz), "z_min": float(z_min), "z_max": float(z_max),
+                      "phase_bins": int(phase_bins), "height": height}
+        self._dropped = 0
+        self._edges = self._native.edges()
+        for array in self._edges.values():
+            array.flags.writeable = False
+
+    def add(self, source: Any, *, z_period: float | None = None) -> None:
+        """Counts collisions: a :class:`granular.Simulation`'s record (taken from it, as
+        :meth:`Simulation.collision_records` would) or the table that method returns (also
+        read back from Parquet). ``z_period`` is the box height when z is periodic, so that
+        heights wrap; by default that of the simulation, or the table's metadata. Warns if
+        the record dropped collisions for want of room: the rates then undercount."""
+        if isinstance(source, Simulation):
+            if z_period is not None:
+                raise SceneError(f"invalid z_period = {z_period!r}: a simulation's is that of its scene")
+            dropped = self._native.add_simulation(source._native)
+        elif hasattr(source, "column_names") and hasattr(source, "schema"):
+            metadata = source.schema.metadata or {}
+            if z_period is None and b"z_period" in metadata:
+                z_period = json.loads(metadata[b"z_period"])
+            z_period = None if z_period is None else _float("z_period", z_period)
+            columns = {name: source.column(name).to_numpy() for name in source.column_names}
+            self._native.add_records(columns, z_period)
+            dropped = int(metadata.get(b"dropped", 0))
+        else:
+            hint = " (pass the table, the first item it returns)" if isinstance(source, tuple) else ""
+            raise TypeError(f"add() takes a granular.Simulation or the pyarrow.Table of "
+                            f"Simulation.collision_records(){hint}, not {type(source).__name__}")
+        if dropped:
+            warnings.warn(f"{dropped} collisions of the window were not recorded (the limit of "
+                          "record_collisions was reached): the rates undercount", RuntimeWarning, stacklevel=2)
+        self._dropped += dropped
+
+    @property
+    def n_z(self) -> int:
+        """Number of height bins."""
+        return self._native.n_z
+
+    @property
+    def phase_bins(self) -> int:
+        """Number of phase bins."""
+        return self._native.phase_bins
+
+    @property
+    def z(self) -> np.ndarray:
+        """Centres of the height bins, (n_z,), σ."""
+        return _centres(self._edges["z_lo"], self._edges["z_hi"])
+
+    @property
+    def z_edges(self) -> np.ndarray:
+        """Edges of the height bins, (n_z + 1,), σ."""
+        return _edges(self._edges["z_lo"], self._edges["z_hi"])
+
+    @property
+    def phase(self) -> np.ndarray:
+        """Centres of the phase bins, (phase_bins,), in drive cycles."""
+        return _centres(self._edges["phase_lo"], self._edges["phase_hi"])
+
+    @property
+    def phase_edges(self) -> np.ndarray:
+        """Edges of the phase bins, (phase_bins + 1,)."""
+        return _edges(self._edges["phase_lo"], self._edges["phase_hi"])
+
+    @property
+    def collisions(self) -> int:
+        """Collisions counted so far (each once, wherever its grains were)."""
+        return self._native.collisions
+
+    @property
+    def dropped(self) -> int:
+        """Collisions the records added had dropped for want of room (not counted)."""
+        return self._dropped
+
+    @property
+    def counts(self) -> np.ndarray:
+        """Grain participations in each bin, (phase_bins, n_z) uint64: twice the collisions
+        when every grain centre falls in some bin."""
+        return self._native.counts()
+
+    def per_grain_per_cycle(self, slab_fields: SlabFields, cycles: float) -> np.ndarray:
+        """Collisions per grain per cycle in each bin, (phase_bins, n_z): the count over the
+        mean number of grains in the bin (from ``slab_fields``, sampled over the same window
+        with the same bins) and over the window's length ``cycles`` in drive cycles (in
+        √(σ/g) for a gas without a plate: then a rate per unit time). Summing a height's
+        phase bins gives its rate per cycle; NaN where no grain was seen. For an unbiased
+        occupancy, sample the fields evenly over the window (e.g. at the phase-bin centres,
+        or at a short interval)."""
+        if not isinstance(slab_fields, SlabFields):
+            raise TypeError(f"per_grain_per_cycle() takes the granular.observables.SlabFields of the "
+                            f"same window, not {type(slab_fields).__name__}")
+        return self._native.per_grain_per_cycle(slab_fields._native, _float("cycles", cycles))
+
+    def to_table(self):
+        """A ``pyarrow.Table`` with one row per (phase, height) bin, phase-major: phase_lo,
+        phase_hi, z_lo, z_hi (float64) and count (uint64); the metadata holds the bins (JSON),
+        the collisions counted and dropped, and the units."""
+        e = self._edges
+        shape = (self.phase_bins, self.n_z)
+        columns = {
+            "phase_lo": np.broadcast_to(e["phase_lo"][:, None], shape),
+            "phase_hi": np.broadcast_to(e["phase_hi"][:, None], shape),
+            "z_lo": np.broadcast_to(e["z_lo"], shape),
+            "z_hi": np.broadcast_to(e["z_hi"], shape),
+            "count": self.counts,
+        }
+        return _table(columns, {"observable": "collision_rates", "bins": self._spec,
+                                "collisions": self.collisions, "dropped": self.dropped,
+                                "units": "lengths σ, phases in drive cycles"})
+
+    def __repr__(self) -> str:
+        s = self._spec
+        return (f"CollisionRates(dz={s['dz']!r}, z=[{s['z_min']!r}, {s['z_max']!r}), n_z={self.n_z}, "
+                f"phase_bins={self.phase_bins}, height={s['height']!r}, collisions={self.collisions})")

@@ -122,6 +122,186 @@ class Simulation:
             return self._native.time - start_time
         return (self._native.time - start_time) / self._scene.period
 
+    def sample(
+        self,
+        observe: Any,
+        time: float | None = None,
+        *,
+        cycles: float | None = None,
+        every: int | None = None,
+        phases: Any = None,
+        interval: float | None = None,
+        events: int | None = None,
+        progress: Any = False,
+    ) -> int:
+        """Runs for ``time`` (√(σ/g)) or ``cycles`` (drive periods), counted from now, and
+        feeds every observable in ``observe`` at each sampling instant; returns the number of
+        samples taken. The instants are given by one of:
+
+        - ``every`` and ``phases``, a strobe: at each drive phase in ``phases`` (increasing,
+          in [0, 1); phase 0 is the plate at its rest height moving up) of every
+          ``every``-th cycle, counted from cycle 0. ``every=2, phases=[0.0]`` strobes at f/2,
+          as one looks at period-doubled patterns; ``every`` defaults to 1 and ``phases`` to
+          [0.0]. Needs a plate. Across a scheduled change of frequency the instants follow the
+          cycles as they are counted (:attr:`cycles`). A sample lands on its phase to
+          rounding (~10⁻¹⁵), so one due at phase 0 may read 0.999…: to fill phase bins,
+          strobe at their centres.
+        - ``interval``: every ``interval`` of time (√(σ/g)) from now, not now itself.
+        - ``events``: every ``events`` events of any kind from now.
+
+        ``observe`` is one item or a sequence of them: :mod:`granular.observables`
+        accumulators (SlabFields, HorizontalFields, VelocityHistogram, PairCorrelation),
+        which the engine feeds itself at each sample, without the GIL or a Python call, and
+        callables, called with a :class:`Snapshot` of each sample. Feeding them so gives the
+        same numbers, bit for bit, as ``add(sim)`` at the same instants; the trajectory is the
+        one an unsampled run follows. A sample due at the very end of the run may fall on
+        either side of it by rounding. While the run goes on the simulation cannot be read
+        (a callable reads its snapshot).
+
+        ``progress`` is as in :meth:`run` (in time or cycles). Ctrl-C raises
+        KeyboardInterrupt within one sample or about 10⁶ events, whichever comes first, and
+        an exception raised by a callable stops the run at that sample and propagates; either
+        way the simulation is left usable at the instant it stopped and the accumulators
+        hold the samples taken so far. Bad arguments (two ways of sampling at once, a phase
+        outside [0, 1), every=0, interval ≤ 0) raise :class:`granular.SceneError` naming the
+        argument and the value.
+        """
+        import numbers as _numbers
+
+        from . import observables
+        from ._args import real
+
+        given = {k: v for k, v in (("time", time), ("cycles", cycles)) if v is not None}
+        if len(given) != 1:
+            got = ", ".join(f"{k}={v!r}" for k, v in given.items()) or "none of them"
+            raise ValueError(f"sample() takes exactly one of time= or cycles=; got {got}")
+        (name, value), = given.items()
+        value = real(name, value)
+        if not math.isfinite(value) or value < 0:
+            raise ValueError(f"invalid {name} = {value!r}: must be a finite number >= 0")
+        if every is not None:
+            every = integer("every", every, 0, 2**64 - 1)
+        if phases is not None:
+            if isinstance(phases, _numbers.Real):
+                phases = [phases]
+            elif isinstance(phases, (str, bytes)) or not hasattr(phases, "__iter__"):
+                raise _granular.SceneError(f"invalid phases = {phases!r}: must be drive phases in [0, 1)")
+            phases = [real(f"phases[{k}]", p) for k, p in enumerate(phases)]
+        if interval is not None:
+            interval = real("interval", interval)
+        if events is not None:
+            events = integer("events", events, 0, 2**64 - 1)
+
+        items = list(observe) if isinstance(observe, (list, tuple)) else [observe]
+        native_items, accumulators, seen = [], [], set()
+        for k, item in enumerate(items):
+            if id(item) in seen:
+                raise _granular.SceneError(f"invalid observe[{k}] = {item!r}: it is in observe twice")
+            seen.add(id(item))
+            if isinstance(item, observables._Accumulator):
+                native_items.append(item._native)
+                accumulators.append(item)
+            elif isinstance(item, observables.CollisionRates):
+                raise _granular.SceneError(
+                    f"invalid observe[{k}] = {item!r}: collision rates count the collision record, "
+                    "not samples; call record_collisions() before the run and rates.add(sim) after it")
+            elif callable(item):
+                native_items.append(self._snapshot_caller(item))
+            else:
+                raise _granular.SceneError(
+                    f"invalid observe[{k}] = {item!r}: must be an observable (SlabFields, HorizontalFields, "
+                    "VelocityHistogram, PairCorrelation) or a callable taking a Snapshot")
+
+        start_time, start_cycles = self._native.time, self._native.cycles
+        until = start_time + value if name == "time" else self._native.time_after_cycles(value)
+        bar, own_bar = _progress_bar(progress, value, "τ" if name == "time" else "cycles")
+        shown = 0.0
+
+        def advance_bar(now_time: float, now_cycles: float | None) -> None:
+            nonlocal shown
+            now = now_time - start_time if name == "time" else now_cycles - start_cycles
+            bar.update(now - shown)
+            shown = now
+
+        try:
+            return _granular.run_sampled(
+                self._native, until=until, every=every, phases=phases, interval=interval, events=events,
+                observe=native_items, progress=None if bar is None else advance_bar)
+        finally:
+            for accumulator in accumulators:
+                accumulator._cache = None
+            if bar is not None:
+                advance_bar(self._native.time, self._native.cycles)
+                if own_bar:
+                    bar.close()
+
+    def _snapshot_caller(self, function: Any) -> Any:
+        """``function`` called with a :class:`Snapshot` where the engine hands a native one."""
+        if self._scene_json is None:
+            self._scene_json = self._scene.to_json()
+        scene_json = self._scene_json
+        return lambda data: function(Snapshot._from_native(data, scene_json))
+
+    # ----------------------------------------------------------------------------- measuring
+
+    def record_collisions(self, start: float, stop: float, *, limit: int = 1_000_000) -> None:
+        """Records every grain–grain collision at absolute times ``start`` ≤ t ≤ ``stop``
+        (√(σ/g); ``stop=math.inf`` records until further notice), as the two grains were just
+        before it; :meth:`collision_records` hands them over. At most ``limit`` are kept (about
+        190 bytes each), the rest counted as dropped. A new call replaces the recording and
+        forgets what it held. Times in cycles: ``sim.time_after_cycles(k)`` is the absolute
+        time k cycles from now."""
+        from ._args import real
+
+        _granular.record_collisions(self._native, real("start", start), real("stop", stop),
+                                    integer("limit", limit, 0, 2**63 - 1))
+
+    def collision_records(self):
+        """Takes the collisions recorded since the last call, as ``(table, dropped)``:
+        ``dropped`` is the number in the window that were not kept for want of room (the
+        ``limit`` of :meth:`record_collisions`), and ``table`` a ``pyarrow.Table`` with one row
+        per collision in time order:
+
+        - time (√(σ/g)); first, second (uint32 grain indices, as in snapshots' ``ids``);
+        - x1, y1, z1 and x2, y2, z2 (σ): the centres at contact, the second grain's as the
+          first sees it (its nearest periodic image), so that r₁ − r₂ has length
+          (σ₁ + σ₂)/2; positions are not wrapped into the box;
+        - vx1 … vz2 (√(gσ)) and wx1 … wz2 (√(g/σ), zero for smooth grains): velocities and
+          angular velocities just before the collision;
+        - protected (bool): whether collapse protection made it elastic and smooth;
+        - plate_height (σ) and phase (drive phase in [0, 1)) at that instant, 0 without a plate.
+
+        The normal relative velocity is g_n = (v₁ − v₂)·n̂ with n̂ = (r₁ − r₂)/|r₁ − r₂|
+        (negative: approaching). The metadata holds the units, ``dropped`` and ``z_period``
+        (the box height when z is periodic, for :class:`granular.observables.CollisionRates`).
+        """
+        import json
+
+        import pyarrow as pa
+
+        columns, dropped, z_period = _granular.take_collision_records(self._native)
+        table = pa.table(columns)
+        metadata = {"units": "times √(σ/g), lengths σ, velocities √(gσ), angular velocities √(g/σ)",
+                    "dropped": str(dropped), "z_period": json.dumps(z_period)}
+        return table.replace_schema_metadata(metadata), dropped
+
+    @property
+    def boundary_momentum(self) -> dict:
+        """Momentum the grains have delivered to each boundary since t = 0, in m√(gσ) (grain
+        mass × σ/√(σ/g)): the time integral of the force they exert on it. A dict of (3,)
+        numpy arrays: plate, lid, wall_x_low, wall_x_high, wall_y_low, wall_y_high (the flat
+        side walls at x = 0, x = Lx, y = 0, y = Ly) and cylinder; zero for a boundary the
+        scene lacks.
+
+        Two readings P₁ at t₁ and P₂ at t₂ give the mean force on a boundary over the window,
+        F = (P₂ − P₁)/(t₂ − t₁) in m g, and the mean pressure on a flat one its component
+        along the outward normal over its area A, p = F·n̂/A in m g/σ²: n̂ = +x̂ for
+        wall_x_high, −x̂ for wall_x_low, −ẑ for the plate (A = Lx·Ly), +ẑ for the lid. The
+        cylinder's reading is the net force on the whole wall, which cancels round the
+        circle in a uniform layer. In total the grains' momentum obeys
+        P(t) − P(0) = −M g t ẑ − Σ (momentum delivered), M their total mass."""
+        return _granular.boundary_momentum(self._native)
+
     # ----------------------------------------------------------------------------- state
 
     @property
