@@ -1,6 +1,7 @@
 """The command line and the demo, end to end."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -115,6 +116,29 @@ def test_run_writes_a_dataset_and_summary(scene_file, tmp_path, capsys):
     sim = gr.Simulation(gr.Scene.from_toml(scene_file.read_text()))
     sim.run(time=snaps[-1].time)
     assert sim.snapshot() == snaps[-1]
+
+
+def test_run_writes_strobed_slab_fields(scene_file, tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["run", str(scene_file), "--cycles", "2", "--snapshot-every", "1", "--slabs", "0.5", "--phase-bins", "4"]
+    assert cli.main([*args, "--out", str(out)]) == 0
+    assert "slab_fields" in capsys.readouterr().out
+    dataset = gr.read_dataset(out)
+    fields = dataset.series["slab_fields"]
+    snap = dataset.snapshots[0]
+    n_z = math.ceil(snap.box_size[2] / 0.5 - 1e-9)
+    assert fields.num_rows == 2 * 4 * n_z
+    assert sorted(set(fields.column("snapshot").to_pylist())) == [1, 2]
+    assert set(fields.column("frames").to_pylist()) == {1}, "one sample per phase bin and cycle"
+    assert fields.column("cycles_end").to_pylist()[-1] == pytest.approx(2.0, rel=1e-14)
+    # every grain is in some slab: ν·dz·A summed over heights is the grains' volume
+    nu = np.asarray(fields.column("volume_fraction")).reshape(2, 4, n_z)
+    area = snap.box_size[0] * snap.box_size[1]
+    volume = float(np.sum(np.pi / 6 * snap.diameters**3))
+    assert np.allclose(nu.sum(axis=2) * 0.5 * area, volume, rtol=1e-12)
+    assert json.loads((out / "summary.json").read_text())["series"] == ["observables", "slab_fields"]
+    assert cli.main(["run", str(scene_file), "--cycles", "1", "--slabs", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert "--slabs" in capsys.readouterr().err
 
 
 def test_python_m_granular_run(tmp_path):

@@ -49,13 +49,15 @@ def _add_demo(subparsers: argparse._SubParsersAction) -> None:
             "overlap, and write DIR/side_view.png and DIR/snapshot.parquet. "
             "Units: σ = m = g = 1."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--out", metavar="DIR", default="out", help="folder for side_view.png and snapshot.parquet")
-    p.add_argument("--cycles", type=float, default=demo.CYCLES, help="drive cycles to run")
-    p.add_argument("--gamma", type=float, default=demo.LAYER["gamma"], help="Γ = A(2πf)²/g")
-    p.add_argument("--f-star", dest="f_star", type=float, default=demo.LAYER["f_star"], help="f* = f·√(H/g)")
-    p.add_argument("--seed", type=int, default=demo.LAYER["seed"], help="random seed of the initial state")
+    p.add_argument("--out", metavar="DIR", default="out",
+                   help="folder for side_view.png and snapshot.parquet (default: %(default)s)")
+    p.add_argument("--cycles", type=float, default=demo.CYCLES, help="drive cycles to run (default: %(default)g)")
+    p.add_argument("--gamma", type=float, default=demo.LAYER["gamma"], help="Γ = A(2πf)²/g (default: %(default)g)")
+    p.add_argument("--f-star", dest="f_star", type=float, default=demo.LAYER["f_star"],
+                   help="f* = f·√(H/g) (default: %(default)g)")
+    p.add_argument("--seed", type=int, default=demo.LAYER["seed"],
+                   help="random seed of the initial state (default: %(default)s)")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="hide the progress bar")
     p.set_defaults(handler=_run_demo)
 
@@ -69,10 +71,12 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 
 RUN_EXAMPLE = """\
-example:
+examples:
   granular scene-template --preset vibrated_layer > scene.toml
   granular run scene.toml --cycles 20 --out run1
   python -c "import granular as gr; print(gr.read_dataset('run1').snapshots[-1])"
+  granular run scene.toml --cycles 20 --slabs 0.5 --phase-bins 8 --out run2
+  python -c "import granular as gr; print(gr.read_dataset('run2').series['slab_fields'])"
 """
 
 TEMPLATE_EXAMPLE = """\
@@ -102,6 +106,8 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
             "run it for --cycles drive cycles or for --time, and write into DIR:\n"
             "  snapshots/snapshot-NNNNN.parquet  the state at the start and every --snapshot-every\n"
             "  series/observables/               time, cycles, event counts and energies at each snapshot\n"
+            "  series/slab_fields/               with --slabs: fields by height above the plate between\n"
+            "                                    snapshots, strobed in the engine at the drive phases\n"
             "  summary.json                      events, collisions, events/s, energy, time, cycles\n"
             "then print a summary. Read the dataset with granular.read_dataset(DIR).\n"
             "Units: σ = m = g = 1, times in √(σ/g), energies in m g σ."
@@ -120,6 +126,13 @@ def _add_run(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int,
                    help="replace the scene's seed (its random numbers during the run); the grains "
                         "start where the scene file puts them")
+    p.add_argument("--slabs", type=float, metavar="DZ",
+                   help="also measure volume fraction, mean velocity and temperatures in slabs DZ σ thick by "
+                        "height above the plate, in --phase-bins bins of the drive phase, sampled at each "
+                        "bin's centre every cycle, and write them for each stretch between two snapshots "
+                        "(scenes with a plate)")
+    p.add_argument("--phase-bins", dest="phase_bins", type=int, default=8, metavar="P",
+                   help="phase bins of --slabs (default: 8; 1 samples at phase 0.5 only)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; errors still print")
     p.set_defaults(handler=_run_scene)
 
@@ -175,7 +188,8 @@ def _observables(sim) -> dict:
     }
 
 
-def _summary(path: Path, sim, unit: str, total: float, seconds: float, snapshots: int, completed: bool) -> dict:
+def _summary(path: Path, sim, unit: str, total: float, seconds: float, snapshots: int, completed: bool,
+             series: list[str]) -> dict:
     from . import __version__
 
     counters = sim.counters
@@ -199,6 +213,7 @@ def _summary(path: Path, sim, unit: str, total: float, seconds: float, snapshots
         "energy": energy,
         "diagnostics": sim.diagnostics,
         "snapshots": snapshots,
+        "series": series,
     }
 
 
@@ -222,8 +237,31 @@ def _print_summary(summary: dict, out: Path) -> None:
     e = summary["energy"]
     print(f"  energy per grain (m g σ): kinetic {e['kinetic_translational'] / n:.4g} translational + "
           f"{e['kinetic_rotational'] / n:.4g} rotational, potential {e['potential'] / n:.4g}")
-    print(f"wrote {summary['snapshots']} snapshots to {out / 'snapshots'}, the series {out / 'series' / 'observables'} "
+    series = ", ".join(str(out / "series" / name) for name in summary["series"])
+    print(f"wrote {summary['snapshots']} snapshots to {out / 'snapshots'}, the series {series}, "
           f"and {out / 'summary.json'}")
+
+
+def _slab_fields(sim, dz: float, phase_bins: int):
+    """Slab fields of thickness ``dz`` by height above the plate, up to the top of the box."""
+    from .observables import SlabFields
+
+    return SlabFields(dz=dz, z_max=sim.snapshot().box_size[2], phase_bins=phase_bins)
+
+
+def _slab_rows(slabs, snapshot: int, cycles_start: float, cycles_end: float):
+    """The slab fields of one stretch as rows of the series, led by the stretch: the index of
+    the snapshot that ends it and the cycles at its two ends."""
+    import pyarrow as pa
+
+    table = slabs.to_table()
+    rows = table.num_rows
+    stretch = pa.table({"snapshot": pa.array([snapshot] * rows, pa.int64()),
+                        "cycles_start": pa.array([cycles_start] * rows, pa.float64()),
+                        "cycles_end": pa.array([cycles_end] * rows, pa.float64())})
+    for name in table.column_names:
+        stretch = stretch.append_column(name, table.column(name))
+    return stretch
 
 
 def _time_of_cycles(cycles: float, frequency: float) -> float:
@@ -262,6 +300,14 @@ def _run_scene(args: argparse.Namespace) -> int:
     if total > 0 and not (math.isfinite(every) and every > 0):
         raise _Failure(f"invalid --snapshot-every = {every:g}: must be a finite number > 0")
     stops = _stops(total, every)
+    if args.slabs is not None:
+        if not scene.has_plate:
+            raise _Failure(f"{path}: --slabs samples at drive phases, and the scene has no plate")
+        if not (math.isfinite(args.slabs) and args.slabs > 0):
+            raise _Failure(f"invalid --slabs = {args.slabs:g}: must be a slab thickness in σ > 0")
+        if args.phase_bins < 1:
+            raise _Failure(f"invalid --phase-bins = {args.phase_bins}: must be an integer >= 1")
+    series = ["observables"] + ([] if args.slabs is None or not stops else ["slab_fields"])
 
     sim = Simulation(scene)
     out = Path(args.out)
@@ -286,7 +332,14 @@ def _run_scene(args: argparse.Namespace) -> int:
             for stop in stops:
                 start = _time.perf_counter()
                 until = stop if frequency is None else _time_of_cycles(stop, frequency)
-                sim.run(time=max(0.0, until - sim.time), progress=progress)
+                if args.slabs is None:
+                    sim.run(time=max(0.0, until - sim.time), progress=progress)
+                else:
+                    slabs = _slab_fields(sim, args.slabs, args.phase_bins)
+                    cycles_start = sim.cycles
+                    sim.sample(slabs, time=max(0.0, until - sim.time), progress=progress,
+                               phases=[(k + 0.5) / args.phase_bins for k in range(args.phase_bins)])
+                    writer.add_series("slab_fields", _slab_rows(slabs, snapshots, cycles_start, sim.cycles))
                 seconds += _time.perf_counter() - start
                 writer.add_snapshot(sim.snapshot())
                 writer.add_series("observables", _observables(sim))
@@ -295,7 +348,7 @@ def _run_scene(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-        summary = _summary(path, sim, unit, total, seconds, snapshots, completed)
+        summary = _summary(path, sim, unit, total, seconds, snapshots, completed, series)
         try:
             _write_summary(out, summary)
         except OSError:
