@@ -654,7 +654,10 @@ impl Simulation {
             return Err(Error::invalid(
                 "limit",
                 limit,
-                "between 1 and 2^30 records (88 bytes each)",
+                format!(
+                    "between 1 and 2^30 records ({} bytes each)",
+                    std::mem::size_of::<CollisionRecord>()
+                ),
             ));
         }
         self.recorder = Some(Recorder {

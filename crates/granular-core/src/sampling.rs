@@ -157,6 +157,15 @@ pub fn run_sampled(
                     }
                     advance_to(sim, change.unwrap_or(t), &mut on)?;
                     if change.is_none() || sim.cycles().expect("the plate stays") >= target - 1e-9 {
+                        // Rounding may leave the clock a hair before the instant, where the
+                        // phase reads 0.999… instead of 0: step on by the time's resolution.
+                        for _ in 0..8 {
+                            if sim.cycles().expect("the plate stays") >= target {
+                                break;
+                            }
+                            let now = sim.time();
+                            advance_to(sim, now + now.abs().max(1.0) * f64::EPSILON, &mut on)?;
+                        }
                         break;
                     }
                 }

@@ -57,11 +57,12 @@ fn strobes_land_on_their_phases_of_every_kth_cycle() {
             (cycles - target).abs() < 1e-9,
             "sample at cycle {cycles}, due at {target}"
         );
-        let due = target.fract();
+        // At or just after its instant, never a hair before (phase 0 must not read 0.999…).
         assert!(
-            (phase - due).abs() < 1e-9 || (phase - due).abs() > 1.0 - 1e-9,
-            "phase {phase}"
+            *cycles >= *target,
+            "sample at cycle {cycles} before {target}"
         );
+        assert!((phase - target.fract()).abs() < 1e-9, "phase {phase}");
     }
     assert!((sim.time() - until).abs() < 1e-12);
 }
