@@ -96,9 +96,8 @@ impl Grid {
         let mut widen = 1.0;
         while axes.iter().map(|a| a.count as f64).product::<f64>() > limit {
             widen *= 1.25;
-            for a in 0..3 {
-                let axis = axes[a];
-                axes[a] = Axis::new(
+            for axis in &mut axes {
+                *axis = Axis::new(
                     axis.origin,
                     axis.origin + axis.length,
                     cell_min * widen,

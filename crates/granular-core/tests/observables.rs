@@ -1628,10 +1628,8 @@ fn accumulators_round_trip_through_bytes_and_go_on_exactly() {
     let mut slabs_again: SlabFields = from_bytes(&to_bytes(&slabs).unwrap()).unwrap();
     let mut pairs_again: PairCorrelation = from_bytes(&to_bytes(&pairs).unwrap()).unwrap();
     for f in &frames[2..] {
-        for (a, b) in [(&mut slabs, &mut slabs_again)] {
-            a.add(&Frame::of(f, periodic)).unwrap();
-            b.add(&Frame::of(f, periodic)).unwrap();
-        }
+        slabs.add(&Frame::of(f, periodic)).unwrap();
+        slabs_again.add(&Frame::of(f, periodic)).unwrap();
         pairs.add(&Frame::of(f, periodic)).unwrap();
         pairs_again.add(&Frame::of(f, periodic)).unwrap();
     }
