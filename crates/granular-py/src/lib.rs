@@ -31,6 +31,7 @@ mod checkpoint;
 mod measure;
 mod observables;
 mod packing;
+mod state;
 
 create_exception!(
     granular._granular,

@@ -19,13 +19,14 @@ use granular_core::{Error, Simulation, Snapshot};
 use numpy::{Element, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::pyclass::boolean_struct::False;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict, PyType};
 use pyo3::PyClass;
 
 use crate::observables::{
-    array1, array2, height_from, renamed, Accumulate, PyFrame, PyHorizontalFields,
+    array1, array2, height_from, renamed, slab_spec, Accumulate, PyFrame, PyHorizontalFields,
     PyPairCorrelation, PySlabFields, PyVelocityHistogram, SLAB_NAMES,
 };
+use crate::state::{self, Reduced};
 use crate::{core_error, invalid, matrix, PySimulation};
 
 /// Least wall-clock time between two progress reports at samples (progress steps always
@@ -467,6 +468,32 @@ impl PyCollisionRates {
     #[getter]
     fn collisions(&self) -> u64 {
         self.inner.collisions()
+    }
+
+    /// The bins, as the constructor's arguments: dz, z_min, z_max, phase_bins, height.
+    #[getter]
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        slab_spec(py, self.inner.spec())
+    }
+
+    /// The whole state, every number exact (see `from_bytes`).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        state::encode(py, &self.inner)
+    }
+
+    /// The rates whose state `to_bytes` gave; a `SceneError` names what is wrong with bytes
+    /// that are not one.
+    #[classmethod]
+    fn from_bytes(_cls: &Bound<'_, PyType>, data: &[u8]) -> PyResult<Self> {
+        let inner = state::decode("CollisionRates", data, |a: &CollisionRates| {
+            CollisionRates::new(*a.spec())
+        })?;
+        let bins = SlabFields::new(*inner.spec()).map_err(|e| renamed(e, SLAB_NAMES))?;
+        Ok(PyCollisionRates { inner, bins })
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
+        state::reduce(slf.as_any(), &slf.borrow().inner)
     }
 
     /// Grain participations per bin, (phase_bins, n_z) uint64.

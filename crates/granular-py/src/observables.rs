@@ -4,7 +4,9 @@
 //!
 //! The accumulators compute in the core, without the GIL; their read-outs come back as dicts
 //! of numpy arrays, shaped by bin. A sampled run (`crate::measure`) feeds them through
-//! [`Accumulate`], without a Python call per sample. A core error names the field as the core
+//! [`Accumulate`], without a Python call per sample. Each goes to and from bytes whole
+//! (`to_bytes`, `from_bytes`, pickling; see `crate::state`), so that running averages travel
+//! with checkpoints and copies exactly. A core error names the field as the core
 //! spells it, and the few core names that the Python arguments spell otherwise are translated
 //! before it is raised.
 //!
@@ -19,8 +21,9 @@ use granular_core::{Error, Snapshot};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{Element, IntoPyArray, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict, PyType};
 
+use crate::state::{self, Reduced};
 use crate::{core_error, invalid, PyScene, PySimulation};
 
 /// A core error with its field renamed where the Python argument is spelled otherwise.
@@ -57,6 +60,25 @@ pub(crate) fn height_from(name: &str) -> PyResult<Height> {
             "must be \"above_plate\" (z minus the plate's height) or \"absolute\" (z as stored)",
         )),
     }
+}
+
+/// The Python name of a height scale.
+pub(crate) fn height_name(height: Height) -> &'static str {
+    match height {
+        Height::AbovePlate => "above_plate",
+        Height::Absolute => "absolute",
+    }
+}
+
+/// The bins of slab fields (or of collision rates) as the Python arguments spell them.
+pub(crate) fn slab_spec<'py>(py: Python<'py>, spec: &SlabSpec) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("dz", spec.dz)?;
+    d.set_item("z_min", spec.z_min)?;
+    d.set_item("z_max", spec.z_max)?;
+    d.set_item("phase_bins", spec.n_phase)?;
+    d.set_item("height", height_name(spec.height))?;
+    Ok(d)
 }
 
 /// The rows of an (n, 3) float64 array, flattened row by row, or an error naming `field`.
@@ -272,6 +294,31 @@ impl PySlabFields {
         self.inner.n_phase()
     }
 
+    /// The bins, as the constructor's arguments: dz, z_min, z_max, phase_bins, height.
+    #[getter]
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        slab_spec(py, self.inner.spec())
+    }
+
+    /// The whole state, every number exact (see `from_bytes`).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        state::encode(py, &self.inner)
+    }
+
+    /// The accumulator whose state `to_bytes` gave; a `SceneError` names what is wrong with
+    /// bytes that are not one.
+    #[classmethod]
+    fn from_bytes(_cls: &Bound<'_, PyType>, data: &[u8]) -> PyResult<Self> {
+        state::decode("SlabFields", data, |a: &SlabFields| {
+            SlabFields::new(*a.spec())
+        })
+        .map(|inner| PySlabFields { inner })
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
+        state::reduce(slf.as_any(), &slf.borrow().inner)
+    }
+
     /// Every bin's averages as arrays: z_lo, z_hi (n_z,); phase_lo, phase_hi, frames
     /// (phase_bins,); grain_samples, number, volume_fraction and the temperatures
     /// (phase_bins, n_z); velocity (phase_bins, n_z, 3).
@@ -359,6 +406,37 @@ impl PyHorizontalFields {
     #[getter]
     fn frames(&self) -> u64 {
         self.inner.frames()
+    }
+
+    /// The grid, as the constructor's arguments: nx, ny, quantile, height.
+    #[getter]
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let spec = self.inner.spec();
+        let d = PyDict::new(py);
+        d.set_item("nx", spec.nx)?;
+        d.set_item("ny", spec.ny)?;
+        d.set_item("quantile", spec.quantile)?;
+        d.set_item("height", height_name(spec.height))?;
+        Ok(d)
+    }
+
+    /// The whole state, every number exact (see `from_bytes`).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        state::encode(py, &self.inner)
+    }
+
+    /// The accumulator whose state `to_bytes` gave; a `SceneError` names what is wrong with
+    /// bytes that are not one.
+    #[classmethod]
+    fn from_bytes(_cls: &Bound<'_, PyType>, data: &[u8]) -> PyResult<Self> {
+        state::decode("HorizontalFields", data, |a: &HorizontalFields| {
+            HorizontalFields::new(*a.spec())
+        })
+        .map(|inner| PyHorizontalFields { inner })
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
+        state::reduce(slf.as_any(), &slf.borrow().inner)
     }
 
     /// Every cell's averages as arrays, y by rows and x by columns: x_lo, x_hi (nx,); y_lo,
@@ -466,6 +544,52 @@ impl PyVelocityHistogram {
     #[getter]
     fn component(&self) -> &'static str {
         self.inner.spec().component.name()
+    }
+
+    /// The slab and reference, as the constructor's arguments: component, z0, z1, height,
+    /// velocity and temperature (both None for each frame's own reference; the velocity
+    /// [0, 0, 0] when only a temperature was given). The edges are `edges`.
+    #[getter]
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let spec = self.inner.spec();
+        let d = PyDict::new(py);
+        d.set_item("component", spec.component.name())?;
+        d.set_item("z0", spec.z0)?;
+        d.set_item("z1", spec.z1)?;
+        d.set_item("height", height_name(spec.height))?;
+        match spec.reference {
+            Reference::Slab => {
+                d.set_item("velocity", py.None())?;
+                d.set_item("temperature", py.None())?;
+            }
+            Reference::Fixed {
+                velocity,
+                temperature,
+            } => {
+                d.set_item("velocity", velocity.to_vec())?;
+                d.set_item("temperature", temperature)?;
+            }
+        }
+        Ok(d)
+    }
+
+    /// The whole state, every number exact (see `from_bytes`).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        state::encode(py, &self.inner)
+    }
+
+    /// The accumulator whose state `to_bytes` gave; a `SceneError` names what is wrong with
+    /// bytes that are not one.
+    #[classmethod]
+    fn from_bytes(_cls: &Bound<'_, PyType>, data: &[u8]) -> PyResult<Self> {
+        state::decode("VelocityHistogram", data, |a: &VelocityHistogram| {
+            VelocityHistogram::new(a.spec().clone())
+        })
+        .map(|inner| PyVelocityHistogram { inner })
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
+        state::reduce(slf.as_any(), &slf.borrow().inner)
     }
 
     /// Bin edges of the scaled velocity w, (n_bins + 1,).
@@ -584,6 +708,43 @@ impl PyPairCorrelation {
     #[getter]
     fn frames(&self) -> u64 {
         self.inner.frames()
+    }
+
+    /// The bins and sample, as the constructor's arguments: r_max, dr, slab ([z0, z1] or
+    /// None), height, mean ([ux, uy, uz] or None for each frame's own mean).
+    #[getter]
+    fn spec<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let spec = self.inner.spec();
+        let d = PyDict::new(py);
+        d.set_item("r_max", spec.r_max)?;
+        d.set_item("dr", spec.dr)?;
+        d.set_item("slab", spec.slab.map(|s| s.to_vec()))?;
+        d.set_item("height", height_name(spec.height))?;
+        let mean = match spec.mean {
+            MeanVelocity::Frame => None,
+            MeanVelocity::Fixed(u) => Some(u.to_vec()),
+        };
+        d.set_item("mean", mean)?;
+        Ok(d)
+    }
+
+    /// The whole state, every number exact (see `from_bytes`).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        state::encode(py, &self.inner)
+    }
+
+    /// The accumulator whose state `to_bytes` gave; a `SceneError` names what is wrong with
+    /// bytes that are not one.
+    #[classmethod]
+    fn from_bytes(_cls: &Bound<'_, PyType>, data: &[u8]) -> PyResult<Self> {
+        state::decode("PairCorrelation", data, |a: &PairCorrelation| {
+            PairCorrelation::new(*a.spec())
+        })
+        .map(|inner| PyPairCorrelation { inner })
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
+        state::reduce(slf.as_any(), &slf.borrow().inner)
     }
 
     /// Every distance bin's statistics as (n_bins,) arrays: r_lo, r_hi, pairs (uint64),
