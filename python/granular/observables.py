@@ -26,6 +26,11 @@ K = 4I/(mσ²) come from its scene: a simulation's, or the one a snapshot carrie
 without its scene needs ``add(snapshot, periodic=(x, y, z))`` and takes its grains for
 uniform spheres (K = 2/5).
 
+Every accumulator travels whole: pickling, :func:`copy.deepcopy` and checkpoints
+(``sim.save(path, observe={"slabs": slabs})``, restored as ``sim.observers``) carry its exact
+sums, so that a copy, or a run resumed from a checkpoint, goes on averaging bit for bit as if
+it had never stopped.
+
 Heights are measured from the plate (``height="above_plate"``, the default, which follows
 the plate through the drive cycle; without a plate it is z itself) or as stored
 (``height="absolute"``). A bad bin or argument raises :class:`granular.SceneError` (a
@@ -38,6 +43,7 @@ m√(gσ), temperatures (energies) in m g σ.
 
 from __future__ import annotations
 
+import base64
 import json
 import warnings
 from collections.abc import Mapping, Sequence
@@ -148,14 +154,45 @@ def _table(columns: dict[str, Any], metadata: dict[str, Any]):
         {k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()})
 
 
-class _Accumulator:
-    """What every observable shares: adding frames, and read-outs cached until the next add."""
+class _Saved:
+    """What every accumulator shares: it travels whole. Pickling, :func:`copy.copy` and
+    :func:`copy.deepcopy` (both give an independent accumulator) and checkpoints
+    (:meth:`granular.Simulation.save`) carry the engine's state as bytes, every sum exact, so
+    that the copy reads the same averages, bit for bit, and goes on adding frames exactly as
+    the original would have: a run resumed from a checkpoint averages as if it had never
+    stopped. Bytes that are not such a state raise :class:`granular.SceneError` naming what
+    is wrong, before anything is replaced."""
+
+    __slots__ = ()
+
+    #: The native class whose ``from_bytes`` reads the state back.
+    _NATIVE: Any = None
+
+    def __getstate__(self) -> dict:
+        return {"state": self._native.to_bytes()}
+
+    def __setstate__(self, state: dict) -> None:
+        self._restore(self._NATIVE.from_bytes(state["state"]), state)
+
+    @property
+    def _spec(self) -> dict:
+        """The bins as the constructor's arguments, as the engine holds them."""
+        return self._native.spec
+
+
+class _Accumulator(_Saved):
+    """What every observable of frames shares: adding frames, and read-outs cached until the
+    next add."""
 
     __slots__ = ("_native", "_cache")
 
     def __init__(self, native: Any):
         self._native = native
         self._cache: dict | None = None
+
+    def _restore(self, native: Any, state: dict) -> None:
+        self._native = native
+        self._cache = None
 
     def add(self, source: Any, *, periodic: Any = None) -> None:
         """Adds one frame: a :class:`granular.Simulation` (its state now), a
@@ -199,15 +236,14 @@ class SlabFields(_Accumulator):
     samples whose centre is in the slab: mean fluctuation energies per grain, in m g σ.
     """
 
-    __slots__ = ("_spec",)
+    __slots__ = ()
+    _NATIVE = _granular.SlabFields
 
     def __init__(self, *, dz: float, z_max: float, z_min: float = 0.0, phase_bins: int = 1,
                  height: str = "above_plate"):
         super().__init__(_granular.SlabFields(
             dz=_float("dz", dz), z_min=_float("z_min", z_min), z_max=_float("z_max", z_max),
             phase_bins=_int("phase_bins", phase_bins, 0, 2**63 - 1), height=_height(height)))
-        self._spec = {"dz": float(dz), "z_min": float(z_min), "z_max": float(z_max),
-                      "phase_bins": int(phase_bins), "height": height}
 
     @property
     def n_z(self) -> int:
@@ -335,13 +371,13 @@ class HorizontalFields(_Accumulator):
     (ny, nx, 3) in m√(gσ). All frames must share the horizontal box lengths.
     """
 
-    __slots__ = ("_spec",)
+    __slots__ = ()
+    _NATIVE = _granular.HorizontalFields
 
     def __init__(self, nx: int, ny: int = 1, *, quantile: float = 0.0, height: str = "above_plate"):
         super().__init__(_granular.HorizontalFields(
             nx=_int("nx", nx, 0, 2**63 - 1), ny=_int("ny", ny, 0, 2**63 - 1),
             quantile=_float("quantile", quantile), height=_height(height)))
-        self._spec = {"nx": int(nx), "ny": int(ny), "quantile": float(quantile), "height": height}
 
     @property
     def frames(self) -> int:
@@ -448,7 +484,8 @@ class VelocityHistogram(_Accumulator):
         skipped). Per-frame references bias the higher moments by O(1/N).
     """
 
-    __slots__ = ("_spec",)
+    __slots__ = ()
+    _NATIVE = _granular.VelocityHistogram
 
     def __init__(self, component: str = "z", *, z0: float, z1: float, edges: Any = None,
                  height: str = "above_plate", velocity: Any = None, temperature: float | None = None):
@@ -465,8 +502,6 @@ class VelocityHistogram(_Accumulator):
         super().__init__(_granular.VelocityHistogram(
             component=component, z0=_float("z0", z0), z1=_float("z1", z1), edges=edges,
             height=_height(height), velocity=velocity, temperature=temperature))
-        self._spec = {"component": component, "z0": float(z0), "z1": float(z1), "height": height,
-                      "velocity": None if velocity is None else list(velocity), "temperature": temperature}
 
     @property
     def component(self) -> str:
@@ -577,7 +612,8 @@ class PairCorrelation(_Accumulator):
     mean : a fixed u (√(gσ)); None takes the sampled grains' mass-weighted mean in each frame.
     """
 
-    __slots__ = ("_spec",)
+    __slots__ = ()
+    _NATIVE = _granular.PairCorrelation
 
     def __init__(self, r_max: float, dr: float, *, slab: Any = None, height: str = "above_plate",
                  mean: Any = None):
@@ -588,8 +624,6 @@ class PairCorrelation(_Accumulator):
         mean = None if mean is None else _vector("mean", mean)
         super().__init__(_granular.PairCorrelation(
             r_max=_float("r_max", r_max), dr=_float("dr", dr), slab=slab, height=_height(height), mean=mean))
-        self._spec = {"r_max": float(r_max), "dr": float(dr), "slab": None if slab is None else list(slab),
-                      "height": height, "mean": None if mean is None else list(mean)}
 
     @property
     def frames(self) -> int:
@@ -665,7 +699,7 @@ class PairCorrelation(_Accumulator):
                 f"height={s['height']!r}, frames={self.frames})")
 
 
-class CollisionRates:
+class CollisionRates(_Saved):
     """Grain–grain collisions per grain per cycle by height and drive phase (the seed's eq. 6.4
     and fig. 6.4), from the collision record of a window and the slab fields of the same
     window.
@@ -686,19 +720,24 @@ class CollisionRates:
     Parameters are those of :class:`SlabFields`, and the two must be binned alike.
     """
 
-    __slots__ = ("_native", "_spec", "_dropped", "_edges")
+    __slots__ = ("_native", "_dropped", "_edges")
+    _NATIVE = _granular.CollisionRates
 
     def __init__(self, *, dz: float, z_max: float, z_min: float = 0.0, phase_bins: int = 1,
                  height: str = "above_plate"):
-        self._native = _granular.CollisionRates(
+        self._restore(_granular.CollisionRates(
             dz=_float("dz", dz), z_min=_float("z_min", z_min), z_max=_float("z_max", z_max),
-            phase_bins=_int("phase_bins", phase_bins, 0, 2**63 - 1), height=_height(height))
-        self._spec = {"dz": float(dz), "z_min": float(z_min), "z_max": float(z_max),
-                      "phase_bins": int(phase_bins), "height": height}
-        self._dropped = 0
-        self._edges = self._native.edges()
-        for array in self._edges.values():
+            phase_bins=_int("phase_bins", phase_bins, 0, 2**63 - 1), height=_height(height)), {"dropped": 0})
+
+    def __getstate__(self) -> dict:
+        return {"state": self._native.to_bytes(), "dropped": self._dropped}
+
+    def _restore(self, native: Any, state: dict) -> None:
+        dropped = _int("dropped", state.get("dropped"), 0, 2**64 - 1)
+        edges = native.edges()
+        for array in edges.values():
             array.flags.writeable = False
+        self._native, self._dropped, self._edges = native, dropped, edges
 
     def add(self, source: Any, *, z_period: float | None = None) -> None:
         """Counts collisions: a :class:`granular.Simulation`'s record (taken from it, as
@@ -807,3 +846,38 @@ class CollisionRates:
         s = self._spec
         return (f"CollisionRates(dz={s['dz']!r}, z=[{s['z_min']!r}, {s['z_max']!r}), n_z={self.n_z}, "
                 f"phase_bins={self.phase_bins}, height={s['height']!r}, collisions={self.collisions})")
+
+
+#: The accumulators a checkpoint holds, by the class name it stores each under.
+KINDS = {kind.__name__: kind for kind in (SlabFields, HorizontalFields, VelocityHistogram, PairCorrelation,
+                                          CollisionRates)}
+
+
+def _to_entry(accumulator: _Saved) -> dict:
+    """An accumulator as a checkpoint stores it in its note: ``kind``, the class name, and its
+    pickled state, bytes as base64 text."""
+    kind = next(c.__name__ for c in type(accumulator).__mro__ if KINDS.get(c.__name__) is c)
+    entry = {"kind": kind}
+    for key, value in accumulator.__getstate__().items():
+        entry[key] = base64.b64encode(value).decode("ascii") if isinstance(value, bytes) else value
+    return entry
+
+
+def _from_entry(entry: Any) -> _Saved:
+    """The accumulator :func:`_to_entry` stored; a ValueError says what is wrong with an entry
+    that is not one."""
+    if not isinstance(entry, dict):
+        raise ValueError(f"the entry is {type(entry).__name__}, not a dict with a kind and a state")
+    kind = KINDS.get(entry.get("kind")) if isinstance(entry.get("kind"), str) else None
+    if kind is None:
+        raise ValueError(f"kind {entry.get('kind')!r} is none of {', '.join(KINDS)}")
+    text = entry.get("state")
+    if not isinstance(text, str):
+        raise ValueError(f"the entry holds no state (base64 text), but {text!r}")
+    try:
+        state = {**entry, "state": base64.b64decode(text, validate=True)}
+    except ValueError as error:
+        raise ValueError(f"the state is not base64 text ({error})") from None
+    accumulator = kind.__new__(kind)
+    accumulator.__setstate__(state)
+    return accumulator
