@@ -3,7 +3,8 @@
 Runs go in chunks of native calls that release the GIL; between chunks Python handles
 signals, so Ctrl-C raises KeyboardInterrupt between two events and leaves the simulation
 consistent: a later run continues the same trajectory. A checkpoint (:meth:`Simulation.save`,
-:meth:`Simulation.load`) continues it the same way in another process.
+:meth:`Simulation.load`) continues it the same way in another process, running averages
+included (:attr:`Simulation.observers`).
 
 Units: σ = 1, m = 1, g = 1 (times in √(σ/g), energies in m g σ).
 """
@@ -14,6 +15,7 @@ import json
 import math
 import numbers
 import os
+from collections.abc import Mapping
 from typing import Any
 
 from . import _granular
@@ -26,6 +28,12 @@ __all__ = ["Simulation"]
 #: Most events handled by one native call; bounds the delay before Ctrl-C is seen.
 CHUNK_EVENTS = 200_000
 
+#: Format of the note that :meth:`Simulation.save` stores beside the engine's state (JSON):
+#: 1 holds the scene and its parameters; 2 adds ``format`` and the running averages,
+#: ``observers``, each ``{"kind": class name, "state": base64 of its bytes}`` (and
+#: ``"dropped"`` for CollisionRates).
+NOTE_FORMAT = 2
+
 
 class Simulation:
     """A running event-driven simulation of a :class:`Scene`, starting at time 0.
@@ -34,7 +42,7 @@ class Simulation:
     into calls of :meth:`run` and whatever is observed in between.
     """
 
-    __slots__ = ("_native", "_scene", "_scene_json")
+    __slots__ = ("_native", "_scene", "_scene_json", "_observers")
 
     def __init__(self, scene: Scene):
         """Validates ``scene`` and builds the simulation at t = 0 (raises SceneError)."""
@@ -47,6 +55,7 @@ class Simulation:
         self._native = _granular.Simulation(native_scene)
         self._scene = scene
         self._scene_json: str | None = None
+        self._observers: dict[str, Any] = {}
 
     # ----------------------------------------------------------------------------- running
 
@@ -414,41 +423,89 @@ class Simulation:
 
     # ----------------------------------------------------------------------------- checkpoints
 
-    def save(self, path: str | os.PathLike) -> None:
+    @property
+    def observers(self) -> dict[str, Any]:
+        """The running averages that travel with this run's checkpoints, by name: the
+        :mod:`granular.observables` accumulators that :meth:`load` restored (empty for a run
+        started here, or loaded from a checkpoint saved without any), and that :meth:`save`
+        stores again unless told otherwise. A plain dict: put accumulators in it, or take
+        them out, to change what the next save keeps.
+
+            >>> sim = gr.Simulation.load("run.ckpt")
+            >>> slabs = sim.observers["slabs"]       # the averages so far
+            >>> sim.sample(slabs, cycles=100, phases=[(k + 0.5) / 8 for k in range(8)])
+            >>> sim.save("run.ckpt")                 # the run and its averages, further on
+        """
+        return self._observers
+
+    def save(self, path: str | os.PathLike, observe: Mapping[str, Any] | None = None) -> None:
         """Writes a checkpoint to ``path``: everything the run needs to go on (grains as the
         engine holds them, events, counters, diagnostics, random numbers, schedule position,
-        and the scene it started from), so that :meth:`load` continues it exactly as if it had
-        never stopped, bit for bit. Saving changes nothing in the run.
+        the collision record, and the scene it started from), so that :meth:`load` continues
+        it exactly as if it had never stopped, bit for bit. Saving changes nothing in the run.
+
+        ``observe`` is a dict of running averages by name, :mod:`granular.observables`
+        accumulators (SlabFields, HorizontalFields, VelocityHistogram, PairCorrelation,
+        CollisionRates), stored whole in the same file: :meth:`load` gives them back as
+        :attr:`observers`, each holding exactly the sums it held here, so that averages
+        sampled across the stop equal those of a run that never stopped. By default the
+        accumulators in :attr:`observers` are stored; ``observe={}`` stores none. Names
+        are strings, and an accumulator is stored under one name only (two names would come
+        back as two independent copies).
 
         The file is written whole or not at all (a temporary file beside it, renamed into
-        place). Raises :class:`granular.CheckpointError` (an ``OSError``) naming the path and
+        place); a bad ``observe`` raises :class:`granular.SceneError` before anything is
+        written. Raises :class:`granular.CheckpointError` (an ``OSError``) naming the path and
         the reason when it cannot be written.
         """
+        from . import observables
+
+        observers = self._observers if observe is None else observe
+        if not isinstance(observers, Mapping):
+            raise _granular.SceneError(f"invalid observe = {observe!r}: must be a dict of accumulators by name")
+        entries, names = {}, {}
+        for name, accumulator in observers.items():
+            if not isinstance(name, str):
+                raise _granular.SceneError(f"invalid observe name {name!r}: must be a string")
+            if not isinstance(accumulator, observables._Saved):
+                raise _granular.SceneError(
+                    f"invalid observe[{name!r}] = {accumulator!r}: must be an accumulator of granular.observables "
+                    f"({', '.join(observables.KINDS)})")
+            if id(accumulator) in names:
+                raise _granular.SceneError(f"invalid observe[{name!r}]: the same accumulator is "
+                                           f"observe[{names[id(accumulator)]!r}]; store it under one name")
+            names[id(accumulator)] = name
+            entries[name] = observables._to_entry(accumulator)
         # The engine's scene follows the schedule (its drive changes); the scene the run
         # started from is stored beside it only where the two differ.
         started = None if self._scene.native == self._native.scene() else self._scene_text()
-        note = json.dumps({"scene": started, "parameters": self._scene.parameters})
+        note = json.dumps({"format": NOTE_FORMAT, "scene": started, "parameters": self._scene.parameters,
+                           "observers": entries})
         _granular.save_checkpoint(self._native, path, note)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Simulation":
         """The simulation saved at ``path`` by :meth:`save`, ready to run on: it gives
-        exactly what the saved run would have given. A checkpoint written by the Rust engine
-        itself loads too (its :attr:`scene` is then the engine's, with the drive as the
-        schedule has left it).
+        exactly what the saved run would have given, and its :attr:`observers` hold the
+        running averages saved with it. A checkpoint written by the Rust engine itself loads
+        too (its :attr:`scene` is then the engine's, with the drive as the schedule has left
+        it, and it has no observers).
 
         Raises :class:`granular.CheckpointError` (an ``OSError``) naming the path and what is
         wrong: missing, empty, truncated, corrupted, of another format version, or not a
-        checkpoint at all.
+        checkpoint at all; or a stored running average that cannot be read back, named with
+        the reason.
         """
         native, note = _granular.load_checkpoint(path)
-        saved = _saved_state(note)
+        where = f"checkpoint {os.fspath(path)}"
+        saved = _saved_state(note, where)
         started = saved.get("scene")
         scene_native = _granular.Scene.from_json(started) if started else native.scene()
         sim = cls.__new__(cls)
         sim._native = native
         sim._scene = Scene(scene_native, saved.get("parameters"))
         sim._scene_json = started
+        sim._observers = _observers(saved.get("observers", {}), where)
         return sim
 
     def __repr__(self) -> str:
@@ -456,14 +513,42 @@ class Simulation:
         return f"Simulation(n={self.n}, time={self.time:.6g}{cycles}, events={self.counters['events']})"
 
 
-def _saved_state(note: str) -> dict:
-    """What :meth:`Simulation.save` stores beside the engine's state; nothing for a checkpoint
-    written without it."""
+def _saved_state(note: str, where: str) -> dict:
+    """What :meth:`Simulation.save` stores beside the engine's state, as a dict: nothing for a
+    checkpoint written without it (or with another front end's note). The note is JSON: its
+    format 1 (no ``format`` key) holds the scene and its parameters, format 2 adds the running
+    averages, ``observers``; a later format, which may hold what this version cannot restore,
+    is refused rather than half read."""
     try:
         saved = json.loads(note) if note else {}
     except ValueError:
         return {}
-    return saved if isinstance(saved, dict) else {}
+    if not isinstance(saved, dict):
+        return {}
+    version = saved.get("format", 1)
+    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= NOTE_FORMAT:
+        raise _granular.CheckpointError(
+            f"{where}: its note is of format {version!r}, which this version of granular cannot read "
+            f"(it reads formats 1 to {NOTE_FORMAT})")
+    return saved
+
+
+def _observers(entries: Any, where: str) -> dict[str, Any]:
+    """The running averages a note stores, by name; a CheckpointError names the first that
+    cannot be read back and why."""
+    from . import observables
+
+    if not isinstance(entries, dict):
+        raise _granular.CheckpointError(f"{where}: its running averages are {type(entries).__name__}, "
+                                        "not a dict of accumulators by name")
+    observers = {}
+    for name, entry in entries.items():
+        try:
+            observers[name] = observables._from_entry(entry)
+        except (ValueError, TypeError) as error:
+            raise _granular.CheckpointError(
+                f"{where}: running average {name!r} cannot be read back: {error}") from None
+    return observers
 
 
 def _index(name: str, value: Any) -> int:
