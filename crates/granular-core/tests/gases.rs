@@ -164,7 +164,10 @@ fn heated_gas_at_e_0_5_and_nu_0_has_the_van_noije_ernst_a2() {
 /// /(1 − a₂/16) · T/3 with τ the collisions per grain (the Sonine correction of the
 /// collision frequency, 1 − a₂/16, changes T by 0.04% here) and a₂ that of the homogeneous
 /// cooling state. e = 0.95 at φ = 0.05 in a 22σ box, well below the shear-instability size
-/// (about 2π·λ/√(1−e²) ≈ 40σ); eight gases of 1000 grains, to τ = 20 (T falls to 0.4).
+/// (about 2π·λ/√(1−e²) ≈ 40σ); 32 gases of 1000 grains, each first equilibrated elastically
+/// for 10 collisions per grain (a gas cooling straight from the lattice loses another 0.1–0.2%
+/// in its first collisions, while its pair structure forms), then cooled to τ = 20 (T falls
+/// to 0.4).
 #[test]
 fn free_cooling_follows_haffs_law_in_collisions_per_grain() {
     let e: f64 = 0.95;
@@ -172,17 +175,26 @@ fn free_cooling_follows_haffs_law_in_collisions_per_grain() {
     let rate = (1.0 - e * e) * (1.0 + 3.0 * a2 / 16.0) / (1.0 - a2 / 16.0) / 3.0;
     let checkpoints = [5.0, 10.0, 20.0];
     let mut ratios = vec![Vec::new(); checkpoints.len()];
-    for seed in 0..8 {
-        let mut sim = Simulation::new(free_cooling(1000, 0.05, e, seed).unwrap()).unwrap();
+    // Runs on until `collisions` pair collisions have happened in all.
+    let run_to = |sim: &mut Simulation, collisions: u64| {
+        while sim.counters().pair_collisions < collisions {
+            let left = collisions - sim.counters().pair_collisions;
+            sim.advance(f64::INFINITY, left).unwrap();
+        }
+    };
+    for seed in 0..32 {
+        let mut sim = Simulation::new(free_cooling(1000, 0.05, 1.0, seed).unwrap()).unwrap();
+        run_to(&mut sim, 10 * 500);
+        let material = granular_core::Material {
+            restitution: e,
+            ..sim.scene().grain_grain
+        };
+        sim.set_materials(material, material).unwrap();
         let (t0, _, _) = moments(&sim);
+        let start = sim.counters().pair_collisions;
         for (k, &tau) in checkpoints.iter().enumerate() {
-            // Advance to the collision that reaches τ exactly.
-            let target = (tau * 500.0) as u64;
-            while sim.counters().pair_collisions < target {
-                let left = target - sim.counters().pair_collisions;
-                sim.advance(f64::INFINITY, left.max(1)).unwrap();
-            }
-            let tau = collisions_per_grain(&sim);
+            run_to(&mut sim, start + (tau * 500.0) as u64);
+            let tau = 2.0 * (sim.counters().pair_collisions - start) as f64 / 1000.0;
             let (t, _, p) = moments(&sim);
             assert!(p <= 1e-12 * 1000f64.sqrt(), "momentum {p}");
             ratios[k].push(t / (t0 * (-rate * tau).exp()));
