@@ -987,25 +987,7 @@ impl PySimulation {
 
     /// A self-contained copy of the state now, as a dict of numpy arrays and numbers.
     fn snapshot<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = granular_core::Snapshot::of(&self.inner);
-        let d = PyDict::new(py);
-        d.set_item("time", s.time)?;
-        d.set_item("cycles", s.cycles)?;
-        d.set_item("phase", s.phase)?;
-        d.set_item("plate_height", s.plate_height)?;
-        d.set_item("plate_velocity", s.plate_velocity)?;
-        d.set_item("box_size", (s.box_size[0], s.box_size[1], s.box_size[2]))?;
-        d.set_item("ids", Array1::from_vec(s.ids).into_pyarray(py))?;
-        d.set_item("species", Array1::from_vec(s.species).into_pyarray(py))?;
-        d.set_item("diameters", Array1::from_vec(s.diameters).into_pyarray(py))?;
-        d.set_item("masses", Array1::from_vec(s.masses).into_pyarray(py))?;
-        d.set_item("positions", matrix(py, s.positions)?)?;
-        d.set_item("velocities", matrix(py, s.velocities)?)?;
-        match s.angular_velocities {
-            Some(w) => d.set_item("angular_velocities", matrix(py, w)?)?,
-            None => d.set_item("angular_velocities", py.None())?,
-        }
-        Ok(d)
+        measure::snapshot_dict(py, granular_core::Snapshot::of(&self.inner))
     }
 
     fn __repr__(&self) -> String {

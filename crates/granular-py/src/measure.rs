@@ -108,7 +108,7 @@ fn sampling_from(
 }
 
 /// A snapshot as the dict of numpy arrays and numbers that `Simulation.snapshot` gives.
-fn snapshot_dict(py: Python<'_>, s: Snapshot) -> PyResult<Bound<'_, PyDict>> {
+pub(crate) fn snapshot_dict(py: Python<'_>, s: Snapshot) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("time", s.time)?;
     d.set_item("cycles", s.cycles)?;
