@@ -20,11 +20,14 @@
 use glam::DVec3;
 
 use crate::collision::Material;
-use crate::error::{check_non_negative, check_positive, check_range, Error, Result};
+use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::plate::Drive;
 use crate::presets::split;
 use crate::rng::Rng;
-use crate::scene::{Collapse, Container, Grains, Scene, Side, Species, Vertical, MAX_GRAINS};
+use crate::scene::{
+    check_composition, check_species, Collapse, Container, Grains, Scene, Side, Species, Vertical,
+    MAX_GRAINS,
+};
 
 /// A box [0, L_x) × [0, L_y) × [0, L_z) to fill, lengths in σ. Axes that are not periodic have
 /// hard flat walls at 0 and L.
@@ -294,44 +297,8 @@ fn plan(request: &PackingRequest) -> Result<Plan> {
             format!("must be between 1 and {MAX_GRAINS} grains"),
         ));
     }
-    if species.is_empty() {
-        return Err(Error::invalid(
-            "species",
-            "[]",
-            "must give at least one species",
-        ));
-    }
-    for (k, s) in species.iter().enumerate() {
-        check_positive(&format!("species[{k}].diameter"), s.diameter)?;
-        check_positive(&format!("species[{k}].mass"), s.mass)?;
-        check_range(
-            &format!("species[{k}].inertia_factor"),
-            s.inertia_factor,
-            0.0,
-            1.0,
-        )?;
-    }
-    if composition.len() != species.len() {
-        return Err(Error::invalid(
-            "composition",
-            format!("{composition:?}"),
-            format!(
-                "must give one number fraction per species ({})",
-                species.len()
-            ),
-        ));
-    }
-    for (k, &c) in composition.iter().enumerate() {
-        check_range(&format!("composition[{k}]"), c, 0.0, 1.0)?;
-    }
-    let total: f64 = composition.iter().sum();
-    if (total - 1.0).abs() > 1e-9 {
-        return Err(Error::invalid(
-            "composition",
-            format!("{composition:?}"),
-            format!("number fractions must sum to 1 (they sum to {total})"),
-        ));
-    }
+    check_species(species)?;
+    check_composition(composition, species.len())?;
     if !packing_fraction.is_finite()
         || packing_fraction <= 0.0
         || packing_fraction > MAX_PACKING_FRACTION

@@ -553,39 +553,13 @@ fn mixture(p: &VibratedLayer) -> Result<(Vec<Species>, Vec<f64>)> {
         }
         return Ok((vec![Species::unit()], vec![1.0]));
     }
-    for (k, s) in p.species.iter().enumerate() {
-        check_positive(&format!("species[{k}].diameter"), s.diameter)?;
-        check_positive(&format!("species[{k}].mass"), s.mass)?;
-        check_range(
-            &format!("species[{k}].inertia_factor"),
-            s.inertia_factor,
-            0.0,
-            1.0,
-        )?;
-    }
+    crate::scene::check_species(&p.species)?;
     let composition = if p.composition.is_empty() && p.species.len() == 1 {
         vec![1.0]
     } else {
         p.composition.clone()
     };
-    if composition.len() != p.species.len() {
-        return Err(Error::invalid(
-            "composition",
-            format!("{:?}", composition),
-            format!("one number fraction per species ({})", p.species.len()),
-        ));
-    }
-    for (k, c) in composition.iter().enumerate() {
-        check_range(&format!("composition[{k}]"), *c, 0.0, 1.0)?;
-    }
-    let total: f64 = composition.iter().sum();
-    if (total - 1.0).abs() > 1e-9 {
-        return Err(Error::invalid(
-            "composition",
-            format!("{:?}", composition),
-            format!("number fractions must sum to 1 (they sum to {total})"),
-        ));
-    }
+    crate::scene::check_composition(&composition, p.species.len())?;
     Ok((p.species.clone(), composition))
 }
 

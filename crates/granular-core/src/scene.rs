@@ -42,6 +42,47 @@ impl Species {
     }
 }
 
+/// Checks every species' diameter, mass and inertia factor, naming each as `species[k].…`.
+pub(crate) fn check_species(species: &[Species]) -> Result<()> {
+    if species.is_empty() {
+        return Err(Error::invalid("species", "[]", "at least one species"));
+    }
+    for (k, s) in species.iter().enumerate() {
+        check_positive(&format!("species[{k}].diameter"), s.diameter)?;
+        check_positive(&format!("species[{k}].mass"), s.mass)?;
+        check_range(
+            &format!("species[{k}].inertia_factor"),
+            s.inertia_factor,
+            0.0,
+            1.0,
+        )?;
+    }
+    Ok(())
+}
+
+/// Checks number fractions: one per species, each in [0, 1], summing to 1.
+pub(crate) fn check_composition(composition: &[f64], species: usize) -> Result<()> {
+    if composition.len() != species {
+        return Err(Error::invalid(
+            "composition",
+            format!("{composition:?}"),
+            format!("one number fraction per species ({species})"),
+        ));
+    }
+    for (k, &c) in composition.iter().enumerate() {
+        check_range(&format!("composition[{k}]"), c, 0.0, 1.0)?;
+    }
+    let total: f64 = composition.iter().sum();
+    if (total - 1.0).abs() > 1e-9 {
+        return Err(Error::invalid(
+            "composition",
+            format!("{composition:?}"),
+            format!("number fractions must sum to 1 (they sum to {total})"),
+        ));
+    }
+    Ok(())
+}
+
 /// What bounds a horizontal axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -385,18 +426,8 @@ impl Scene {
     /// not overlapping. Nothing is built until this passes.
     pub fn validate(&self) -> Result<()> {
         check_non_negative("gravity", self.gravity)?;
-        if self.species.is_empty() {
-            return Err(Error::invalid("species", "[]", "at least one species"));
-        }
+        check_species(&self.species)?;
         for (k, s) in self.species.iter().enumerate() {
-            check_positive(&format!("species[{k}].diameter"), s.diameter)?;
-            check_positive(&format!("species[{k}].mass"), s.mass)?;
-            check_range(
-                &format!("species[{k}].inertia_factor"),
-                s.inertia_factor,
-                0.0,
-                1.0,
-            )?;
             if s.inertia_factor == 0.0 && self.is_rough() {
                 return Err(Error::invalid(
                     format!("species[{k}].inertia_factor"),
