@@ -96,16 +96,14 @@ def test_run_writes_a_dataset_and_summary(scene_file, tmp_path, capsys):
     assert "events" in printed and "grain–grain" in printed and "energy per grain" in printed
     dataset = gr.read_dataset(out)
     snaps = list(dataset.snapshots)
-    # cycles are read off the drive's phase angle, exact to rounding
-    assert [s.cycles for s in snaps] == pytest.approx([0.0, 0.5, 1.0, 1.5, 2.0], rel=1e-14, abs=1e-14)
+    assert [s.cycles for s in snaps] == [0.0, 0.5, 1.0, 1.5, 2.0]
     assert [s.phase for s in snaps[::2]] == [0.0, 0.0, 0.0]
     observables = dataset.series["observables"]
-    assert observables.column("cycles").to_pylist() == pytest.approx([0.0, 0.5, 1.0, 1.5, 2.0], rel=1e-14, abs=1e-14)
+    assert observables.column("cycles").to_pylist() == [0.0, 0.5, 1.0, 1.5, 2.0]
     events = observables.column("events").to_pylist()
     assert events[0] == 0 and events == sorted(events)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["completed"] and summary["snapshots"] == 5
-    assert summary["cycles"] == pytest.approx(2.0, rel=1e-14)
+    assert summary["completed"] and summary["snapshots"] == 5 and summary["cycles"] == 2.0
     assert summary["events"] == events[-1] == summary["counters"]["events"]
     assert summary["collisions"] == sum(summary["counters"][k] for k in
                                         ("pair_collisions", "plate_collisions", "wall_collisions"))
@@ -130,7 +128,7 @@ def test_run_writes_strobed_slab_fields(scene_file, tmp_path, capsys):
     assert fields.num_rows == 2 * 4 * n_z
     assert sorted(set(fields.column("snapshot").to_pylist())) == [1, 2]
     assert set(fields.column("frames").to_pylist()) == {1}, "one sample per phase bin and cycle"
-    assert fields.column("cycles_end").to_pylist()[-1] == pytest.approx(2.0, rel=1e-14)
+    assert fields.column("cycles_end").to_pylist()[-1] == 2.0
     # every grain is in some slab: ν·dz·A summed over heights is the grains' volume
     nu = np.asarray(fields.column("volume_fraction")).reshape(2, 4, n_z)
     area = snap.box_size[0] * snap.box_size[1]

@@ -545,7 +545,7 @@ impl Simulation {
             let motion = self.plate.expect("a drive change needs a plate");
             let changed = motion.with_drive(self.now, drive);
             // The new clock keeps the angle modulo 2π; whole cycles move to the epoch count.
-            self.epoch_cycles += ((motion.angle(self.now) - changed.angle(self.now)) / TAU).round();
+            self.epoch_cycles += (motion.cycles(self.now) - changed.cycles(self.now)).round();
             self.plate = Some(changed);
             self.scene.drive = Some(drive);
             self.update_rest_speed();
@@ -613,8 +613,7 @@ impl Simulation {
     /// Drive cycles elapsed (None without a plate); they follow the frequency through
     /// scheduled changes.
     pub fn cycles(&self) -> Option<f64> {
-        self.plate
-            .map(|m| self.epoch_cycles + m.angle(self.now) / TAU)
+        self.plate.map(|m| self.epoch_cycles + m.cycles(self.now))
     }
 
     pub fn counters(&self) -> Counters {

@@ -234,12 +234,15 @@ impl PlateMotion {
         main + self.drive.subharmonic_amplitude * (curve * c - rate * rate * s)
     }
 
+    /// Main cycles since local time 0 plus the starting phase: angle/2π, written f·t + φ/2π so
+    /// that a whole or half number of periods from phase 0 comes out exactly.
+    pub fn cycles(&self, t: f64) -> f64 {
+        t * self.drive.frequency + self.main_phase / TAU
+    }
+
     /// Drive phase in [0, 1) at local time t.
     pub fn phase(&self, t: f64) -> f64 {
-        if self.main_phase == 0.0 {
-            return (t * self.drive.frequency).rem_euclid(1.0);
-        }
-        (self.angle(t) / TAU).rem_euclid(1.0)
+        self.cycles(t).rem_euclid(1.0)
     }
 
     /// Moves the local clock's origin forward by `shift` (a whole number of main periods), so
