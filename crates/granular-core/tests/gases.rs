@@ -81,7 +81,7 @@ fn report(label: &str, s: &Steady, theory: f64) {
 /// The heated gas keeps zero momentum to round-off and settles where injection balances
 /// dissipation per grain, 3mF/2 = (1 − e²)(1 + 3a₂/16)/3 · ν_E(T) · 3T/2 (Enskog collision
 /// frequency, first Sonine correction of the loss): the preset's F is chosen for T = 1, which
-/// must hold to the statistical error and the 1% that the Sonine truncation leaves.
+/// must hold within three standard errors.
 /// At e = 0.9 and φ = 0.0429 the Sonine coefficient agrees with van Noije–Ernst (seed
 /// eq. 5.12) within three standard errors of 300 samples of 2000 grains (±0.003).
 #[test]
@@ -100,7 +100,7 @@ fn heated_gas_at_e_0_9_balances_at_t_1_with_the_van_noije_ernst_a2() {
         s.a2
     );
     assert!(
-        (s.temperature.0 - 1.0).abs() <= 3.0 * s.temperature.1 + 0.01,
+        (s.temperature.0 - 1.0).abs() <= 3.0 * s.temperature.1,
         "T {:?}",
         s.temperature
     );

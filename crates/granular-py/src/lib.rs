@@ -50,6 +50,18 @@ create_exception!(
      The simulation is left consistent at the instant it stopped."
 );
 
+/// Species from the (diameter, mass, inertia_factor) triples the Python layer passes.
+pub(crate) fn species_of(triples: Vec<(f64, f64, f64)>) -> Vec<Species> {
+    triples
+        .into_iter()
+        .map(|(diameter, mass, inertia_factor)| Species {
+            diameter,
+            mass,
+            inertia_factor,
+        })
+        .collect()
+}
+
 /// The Python exception for a core error, with the core's message.
 fn core_error(e: granular_core::Error) -> PyErr {
     match e {
@@ -394,14 +406,7 @@ impl PyScene {
             f_star,
             subharmonic,
             phase,
-            species: species
-                .into_iter()
-                .map(|(diameter, mass, inertia_factor)| Species {
-                    diameter,
-                    mass,
-                    inertia_factor,
-                })
-                .collect(),
+            species: species_of(species),
             composition,
             restitution,
             friction,

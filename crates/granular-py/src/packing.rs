@@ -4,7 +4,7 @@
 //! Units: σ = 1 (the reference grain's diameter), m = 1, g = 1.
 
 use granular_core::packing::{dense_scene, PackingRequest, Region, SceneOptions};
-use granular_core::{Material, RestitutionLaw, Species};
+use granular_core::{Material, RestitutionLaw};
 use pyo3::prelude::*;
 
 use crate::observables::renamed;
@@ -97,14 +97,7 @@ pub(crate) fn dense_packing(
     };
     let request = PackingRequest {
         n,
-        species: species
-            .into_iter()
-            .map(|(diameter, mass, inertia_factor)| Species {
-                diameter,
-                mass,
-                inertia_factor,
-            })
-            .collect(),
+        species: crate::species_of(species),
         composition,
         packing_fraction,
         region,
