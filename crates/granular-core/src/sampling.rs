@@ -133,62 +133,65 @@ pub fn run_sampled(
                     "strobing needs a driven plate; sample by interval instead",
                 ));
             };
-            // The first strobe instant at or after now.
-            let mut round = (now / *every as f64).floor() as u64;
-            let mut k = phases
-                .iter()
-                .position(|&p| (round * every) as f64 + p >= now)
-                .unwrap_or_else(|| {
-                    round += 1;
-                    0
-                });
-            loop {
-                let target = (round * every) as f64 + phases[k];
-                loop {
-                    let cycles = sim.cycles().expect("the plate stays");
-                    let period = sim.drive().expect("the plate stays").period();
-                    let t = sim.time() + (target - cycles).max(0.0) * period;
-                    // A scheduled change on the way may alter the frequency: go to it first
-                    // and aim again from there.
-                    let change = sim.next_change_time().filter(|&c| c < t);
-                    if change.unwrap_or(t) > until {
-                        advance_to(sim, until, &mut on)?;
-                        return Ok(samples);
-                    }
-                    advance_to(sim, change.unwrap_or(t), &mut on)?;
-                    if change.is_none() || sim.cycles().expect("the plate stays") >= target - 1e-9 {
-                        // Rounding may leave the clock a hair before the instant, where the
-                        // phase reads 0.999… instead of 0: step on by the time's resolution.
-                        for _ in 0..8 {
-                            if sim.cycles().expect("the plate stays") >= target {
-                                break;
-                            }
-                            let now = sim.time();
-                            advance_to(sim, now + now.abs().max(1.0) * f64::EPSILON, &mut on)?;
-                        }
-                        break;
-                    }
-                }
+            // The strobe instants in cycles, in order: each phase of rounds 0, every, 2·every, …
+            let per_round = phases.len() as u64;
+            let instant =
+                |k: u64| ((k / per_round) * every) as f64 + phases[(k % per_round) as usize];
+            let mut k = (now / *every as f64).floor() as u64 * per_round;
+            while instant(k) < now {
+                k += 1;
+            }
+            while reach_cycle(sim, instant(k), until, &mut on)? {
                 samples += 1;
                 on(Step::Sample(sim))?;
                 // The next instant still ahead (a faster drive may have carried the run past
                 // some: those are skipped, not sampled twice).
                 let now = sim.cycles().expect("the plate stays");
-                loop {
+                k += 1;
+                while instant(k) <= now + 1e-9 {
                     k += 1;
-                    if k == phases.len() {
-                        k = 0;
-                        round += 1;
-                    }
-                    if (round * every) as f64 + phases[k] > now + 1e-9 {
-                        break;
-                    }
                 }
             }
+            return Ok(samples);
         }
     }
     advance_to(sim, until, &mut on)?;
     Ok(samples)
+}
+
+/// Advances to the first instant at which the drive has done `target` cycles, or to `until`
+/// if that comes first (then false).
+fn reach_cycle(
+    sim: &mut Simulation,
+    target: f64,
+    until: f64,
+    on: &mut impl FnMut(Step<'_>) -> Result<()>,
+) -> Result<bool> {
+    loop {
+        let cycles = sim.cycles().expect("the plate stays");
+        let period = sim.drive().expect("the plate stays").period();
+        let t = sim.time() + (target - cycles).max(0.0) * period;
+        // A scheduled change on the way may alter the frequency: go to it, then aim again.
+        let stop = sim.next_change_time().filter(|&c| c < t).unwrap_or(t);
+        if stop > until {
+            advance_to(sim, until, on)?;
+            return Ok(false);
+        }
+        advance_to(sim, stop, on)?;
+        if stop == t {
+            break;
+        }
+    }
+    // Rounding may leave the clock a hair before the instant, where the phase reads 0.999…
+    // instead of 0: step on by the time's resolution.
+    for _ in 0..8 {
+        if sim.cycles().expect("the plate stays") >= target {
+            break;
+        }
+        let now = sim.time();
+        advance_to(sim, now + now.abs().max(1.0) * f64::EPSILON, on)?;
+    }
+    Ok(true)
 }
 
 /// Advances to absolute time `t` in chunks of events, calling `on` between chunks.
