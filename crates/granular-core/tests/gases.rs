@@ -142,11 +142,13 @@ fn heated_gas_a2_grows_with_density_as_in_the_seed() {
 
 /// The request at ν₀ and e = 0.5, which this code does not meet: we measure
 /// a₂ = 0.0293 ± 0.0007 (4000 grains; 0.0286–0.0300 with 16 000 and 64 000) against van
-/// Noije–Ernst 0.0256, while the seed reports a few percent at this density. The gas at
-/// e = 0.5 is not homogeneous: its cell counts scatter twice as much as at e = 0.9, and the
-/// spread of local temperatures alone adds about 0.003 to the global a₂ (a mixture of
-/// temperatures has a₂ ≈ var(T)/T²), but that share depends on the cell size, so no
-/// scale-free local a₂ can be quoted. Run with `--ignored`.
+/// Noije–Ernst 0.0256, while the seed reports a few percent at this density. The excess grows
+/// with the box: after removing the estimator's bias of −2/(3N), a₂ = 0.0263 ± 0.0005 in a
+/// box of 11.6σ (128 grains), 0.0265 in 14.5σ, 0.0276 in 18σ, 0.0281 in 29σ and 0.0290 in
+/// 36σ and beyond, so it comes from density and temperature fluctuations longer than a few
+/// mean free paths (cell counts scatter twice as much as at e = 0.9), which the homogeneous
+/// Enskog theory leaves out. It is there within 25 collisions per grain of the start. The
+/// seed's box is 105σ. Run with `--ignored`.
 #[test]
 #[ignore = "known disagreement: a2 is 12–15% above van Noije–Ernst at φ = 0.0429, e = 0.5"]
 fn heated_gas_at_e_0_5_and_nu_0_has_the_van_noije_ernst_a2() {
