@@ -557,6 +557,25 @@ class Scene:
             None if resting_lift is None else _flag("resting_lift", resting_lift),
         ))
 
+    def with_numerics(self, cell_width: float | None = None,
+                      root_tolerance: float | None = None) -> "Scene":
+        """The same scene with the numerical settings that trade speed against error changed
+        where given (the benchmark report shows the trade for each).
+
+        Parameters
+        ----------
+        cell_width : cells are at least this many largest diameters (of their size class) wide,
+            from 1 (the default) to 100; wider cells cross less often and test more pairs.
+            The trajectory is the same physics either way.
+        root_tolerance : gap in σ below which a grain touches the plate or a shaking lid
+            (default 1e-12, up to 1e-3): where the plate solver stops, and so the largest
+            plate overlap it may leave.
+        """
+        return self._derived(self._native.with_numerics(
+            None if cell_width is None else _float("cell_width", cell_width),
+            None if root_tolerance is None else _float("root_tolerance", root_tolerance),
+        ))
+
     # ----------------------------------------------------------------------------- text forms
 
     def to_toml(self) -> str:
@@ -751,6 +770,11 @@ class Scene:
     def collapse(self) -> dict:
         """Collapse protection: {contact_time t_c (√(σ/g)), tc_model, resting_lift}."""
         return self._native.collapse
+
+    @property
+    def numerics(self) -> dict:
+        """Numerical settings: {cell_width (largest diameters), root_tolerance (σ)}."""
+        return self._native.numerics
 
     @property
     def pair_materials(self) -> dict[tuple[int, int], dict]:

@@ -383,8 +383,10 @@ class Simulation:
     @property
     def diagnostics(self) -> dict[str, float]:
         """Error figures so far: largest_pair_overlap and largest_wall_overlap (σ) at contact,
-        and largest_plate_jump (σ), the largest jump of the plate's position at a scheduled
-        change (0 when every change found an instant of equal position)."""
+        largest_plate_jump (σ), the largest jump of the plate's position at a scheduled
+        change (0 when every change found an instant of equal position), and largest_plate_gap
+        (σ), the largest gap left at a plate or shaking-lid contact, the plate solver's
+        residual (at most the scene's ``numerics["root_tolerance"]``)."""
         return self._native.diagnostics
 
     def kinetic_energy(self) -> tuple[float, float]:

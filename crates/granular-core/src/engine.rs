@@ -95,6 +95,9 @@ pub struct Diagnostics {
     /// Largest jump of the plate's position at a scheduled change, in σ (0 when every change
     /// found an instant of equal position).
     pub largest_plate_jump: f64,
+    /// Largest gap left between a grain and the plate or a shaking lid when it collided with
+    /// it, in σ: the plate solver's residual, bounded by `numerics.root_tolerance`.
+    pub largest_plate_gap: f64,
 }
 
 /// Momentum the grains have delivered to each boundary since the start, in grain mass ×
@@ -240,7 +243,7 @@ impl Levels {
             .map(|&s| class_of_species[s as usize])
             .collect();
         let grids = if largest.len() == 1 {
-            let mut grid = Grid::new(scene, largest[0]);
+            let mut grid = Grid::new(scene, largest[0] * scene.numerics.cell_width);
             grid.fill(positions);
             vec![grid]
         } else {
@@ -248,7 +251,7 @@ impl Levels {
                 .iter()
                 .enumerate()
                 .map(|(l, &d)| {
-                    let mut grid = Grid::new(scene, d);
+                    let mut grid = Grid::new(scene, d * scene.numerics.cell_width);
                     grid.fill_members(positions, |i| level[i] as usize == l);
                     grid
                 })
@@ -357,6 +360,8 @@ pub struct Simulation {
     resting_lift: bool,
     rest_speed: f64,
     rough: bool,
+    /// The plate solver's touching gap (`numerics.root_tolerance`).
+    root_tolerance: f64,
 }
 
 impl Simulation {
@@ -469,6 +474,7 @@ impl Simulation {
             resting_lift: scene.collapse.resting_lift,
             rest_speed: 0.0,
             rough,
+            root_tolerance: scene.numerics.root_tolerance,
             scene,
         };
         sim.update_rest_speed();
@@ -1143,9 +1149,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         // through several rows); a fixed lid, from the top row of cells.
         if let (Some(lid), true, Some(motion)) = (sim.lid, sim.lid_shakes, sim.plate) {
             if grid.axes[2].upper(k[2]) + r >= lid - motion.drive.max_height() {
-                if let Some(t) =
-                    motion.first_lid_contact(sim.gravity, now, p.z + r, v.z, lid, best.time)
-                {
+                if let Some(t) = motion.first_lid_contact(
+                    sim.gravity,
+                    now,
+                    p.z + r,
+                    v.z,
+                    lid,
+                    best.time,
+                    sim.root_tolerance,
+                ) {
                     if t < best.time {
                         best = Event {
                             time: t,
@@ -1227,9 +1239,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         // only within the window before the best event so far.
         if let Some(motion) = sim.plate {
             if grid.axes[2].lower(k[2]) - r <= motion.drive.max_height() {
-                if let Some(t) =
-                    motion.first_contact(sim.gravity, now, p.z - r, v.z, sim.rest_speed, best.time)
-                {
+                if let Some(t) = motion.first_contact(
+                    sim.gravity,
+                    now,
+                    p.z - r,
+                    v.z,
+                    sim.rest_speed,
+                    best.time,
+                    sim.root_tolerance,
+                ) {
                     if t < best.time {
                         best = Event {
                             time: t,
@@ -1384,14 +1402,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let gap = g.flight[i].position.z - g.flight[i].radius - zp;
         let approach = g.flight[i].velocity.z - up;
         let rest = self.sim.rest_speed;
-        if gap > contact_tolerance(now, approach) || approach >= 0.5 * rest {
+        if gap > contact_tolerance(now, approach, self.sim.root_tolerance) || approach >= 0.5 * rest
+        {
             // A re-check time from the solver: nothing touches yet.
             self.predict(i);
             return;
         }
-        if -gap > self.sim.diagnostics.largest_wall_overlap {
-            self.sim.diagnostics.largest_wall_overlap = -gap;
-        }
+        let d = &mut self.sim.diagnostics;
+        d.largest_wall_overlap = d.largest_wall_overlap.max(-gap);
+        d.largest_plate_gap = d.largest_plate_gap.max(gap);
         if approach < 0.0 {
             self.collide_wall(i, DVec3::Z, DVec3::new(0.0, 0.0, up), Boundary::Plate);
         }
@@ -1501,13 +1520,13 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let (zl, ul) = (lid + motion.height(now), motion.velocity(now));
         let gap = zl - (f.position.z + f.radius);
         let approach = f.velocity.z - ul;
-        if gap > contact_tolerance(now, approach) || approach <= 0.0 {
+        if gap > contact_tolerance(now, approach, self.sim.root_tolerance) || approach <= 0.0 {
             self.predict(i);
             return;
         }
-        if -gap > self.sim.diagnostics.largest_wall_overlap {
-            self.sim.diagnostics.largest_wall_overlap = -gap;
-        }
+        let d = &mut self.sim.diagnostics;
+        d.largest_wall_overlap = d.largest_wall_overlap.max(-gap);
+        d.largest_plate_gap = d.largest_plate_gap.max(gap);
         self.collide_wall(i, -DVec3::Z, DVec3::new(0.0, 0.0, ul), Boundary::Lid);
         self.sim.counters.wall_collisions += 1;
         self.predict(i);

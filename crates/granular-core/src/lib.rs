@@ -30,5 +30,5 @@ pub use collision::{Material, RestitutionLaw};
 pub use engine::{BoundaryMomentum, CollisionRecord, Counters, Diagnostics, Progress, Simulation};
 pub use error::{Error, Result};
 pub use plate::Drive;
-pub use scene::{Collapse, Container, Scene, Side, Species, Vertical};
+pub use scene::{Collapse, Container, Numerics, Scene, Side, Species, Vertical};
 pub use snapshot::Snapshot;

@@ -230,6 +230,7 @@ impl Packing {
             collapse: Collapse::default(),
             schedule: Vec::new(),
             heating: None,
+            numerics: Default::default(),
             seed: self.seed,
             grains: Grains {
                 species: self.grain_species,

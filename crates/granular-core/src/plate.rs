@@ -46,14 +46,11 @@ fn is_zero(x: &f64) -> bool {
     x.to_bits() == 0
 }
 
-/// Gap below which a grain counts as touching the plate, in σ.
-pub const CONTACT_GAP: f64 = 1e-12;
-
-/// The touching tolerance at time `t` for a grain approaching at `speed`: the fixed gap, or
-/// what the time's own resolution allows, whichever is larger.
+/// The touching tolerance at time `t` for a grain approaching at `speed`: the scene's gap
+/// (`numerics.root_tolerance`), or what the time's own resolution allows, whichever is larger.
 #[inline]
-pub fn contact_tolerance(t: f64, speed: f64) -> f64 {
-    CONTACT_GAP + 4.0 * speed.abs() * f64::EPSILON * t.abs().max(1.0)
+pub fn contact_tolerance(t: f64, speed: f64, gap: f64) -> f64 {
+    gap + 4.0 * speed.abs() * f64::EPSILON * t.abs().max(1.0)
 }
 
 /// Iterations after which the solver hands back its current time for a re-check instead of
@@ -287,7 +284,8 @@ impl PlateMotion {
     ///
     /// Returns `None` when there is no such time in the window. A return value may also be a
     /// re-check time (after `MAX_ITERATIONS` steps of a near-grazing approach): the caller
-    /// verifies the gap before acting on it.
+    /// verifies the gap before acting on it. `tolerance` is the gap that counts as touching.
+    #[allow(clippy::too_many_arguments)]
     pub fn first_contact(
         &self,
         gravity: f64,
@@ -296,6 +294,7 @@ impl PlateMotion {
         vz0: f64,
         rest_speed: f64,
         t_limit: f64,
+        tolerance: f64,
     ) -> Option<f64> {
         let curvature = gravity + self.drive.acceleration_bound();
         let gap = |t: f64| {
@@ -315,12 +314,13 @@ impl PlateMotion {
                 return None;
             }
         }
-        first_root(gap, curvature, t, t_limit, rest_speed)
+        first_root(gap, curvature, t, t_limit, rest_speed, tolerance)
     }
 
     /// First local time in [t0, t_limit] at which a grain whose top is at `top0` with vertical
     /// velocity `vz0` at t0 touches a lid at height `lid` above the moving plate (a lid that
     /// shakes with it). Same guarantees as [`PlateMotion::first_contact`].
+    #[allow(clippy::too_many_arguments)]
     pub fn first_lid_contact(
         &self,
         gravity: f64,
@@ -329,6 +329,7 @@ impl PlateMotion {
         vz0: f64,
         lid: f64,
         t_limit: f64,
+        tolerance: f64,
     ) -> Option<f64> {
         // gap'' = z̈_p + g ≥ g − max|z̈_p|.
         let curvature = (self.drive.acceleration_bound() - gravity).max(0.0);
@@ -348,7 +349,7 @@ impl PlateMotion {
                 return None;
             }
         }
-        first_root(gap, curvature, t, t_limit, 0.0)
+        first_root(gap, curvature, t, t_limit, 0.0, tolerance)
     }
 }
 
@@ -361,10 +362,11 @@ fn first_root(
     mut t: f64,
     t_limit: f64,
     rest_speed: f64,
+    tolerance: f64,
 ) -> Option<f64> {
     for _ in 0..MAX_ITERATIONS {
         let (h, dh) = gap(t);
-        if h <= contact_tolerance(t, dh) {
+        if h <= contact_tolerance(t, dh, tolerance) {
             // Half the rest speed: a grain just lifted off at the rest speed is leaving.
             if dh < 0.5 * rest_speed {
                 return Some(t);
@@ -420,6 +422,7 @@ pub fn time_to_fall(clearance: f64, vz: f64, gravity: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::DEFAULT_ROOT_TOLERANCE;
 
     fn uniform_source(mut state: u64) -> impl FnMut() -> f64 {
         move || {
@@ -442,7 +445,7 @@ mod tests {
     fn check_plate(m: &PlateMotion, t0: f64, bottom0: f64, vz0: f64) {
         let g = 1.0;
         let t_end = t0 + 3.0 * m.drive.period();
-        let found = m.first_contact(g, t0, bottom0, vz0, 0.0, t_end);
+        let found = m.first_contact(g, t0, bottom0, vz0, 0.0, t_end, DEFAULT_ROOT_TOLERANCE);
         let gap = |t: f64| {
             let s = t - t0;
             bottom0 + s * (vz0 - 0.5 * g * s) - m.height(t)
@@ -513,7 +516,7 @@ mod tests {
             let vz0 = 4.0 * uniform();
             let t_end = 3.0 * d.period();
             let gap = |t: f64| lid + m.height(t) - (top0 + t * (vz0 - 0.5 * g * t));
-            let found = m.first_lid_contact(g, 0.0, top0, vz0, lid, t_end);
+            let found = m.first_lid_contact(g, 0.0, top0, vz0, lid, t_end, DEFAULT_ROOT_TOLERANCE);
             let steps = 400_000;
             match (found, scan(gap, 0.0, t_end, steps)) {
                 (Some(t), Some(ts)) => {
@@ -544,14 +547,24 @@ mod tests {
         let m = Drive::from_gamma(3.0, 0.1, 1.0).motion();
         // Falls from 10σ above the reach: nothing can happen in the first √20 time units.
         let fall = (20.0f64).sqrt();
-        let t = m.first_contact(1.0, 0.0, m.drive.max_height() + 10.0, 0.0, 0.0, 0.99 * fall);
+        let t = m.first_contact(
+            1.0,
+            0.0,
+            m.drive.max_height() + 10.0,
+            0.0,
+            0.0,
+            0.99 * fall,
+            DEFAULT_ROOT_TOLERANCE,
+        );
         assert_eq!(t, None);
     }
 
     #[test]
     fn a_still_plate_is_met_at_the_free_fall_time() {
         let m = Drive::still().motion();
-        let t = m.first_contact(1.0, 0.0, 2.0, 0.0, 0.0, 10.0).unwrap();
+        let t = m
+            .first_contact(1.0, 0.0, 2.0, 0.0, 0.0, 10.0, DEFAULT_ROOT_TOLERANCE)
+            .unwrap();
         assert!((t - 2.0).abs() < 1e-9, "{t}");
     }
 }

@@ -50,6 +50,7 @@ pub fn elastic_gas(n: usize, packing_fraction: f64, seed: u64) -> Result<Scene> 
         collapse: Collapse::with_contact_time(0.0),
         schedule: Vec::new(),
         heating: None,
+        numerics: Default::default(),
         seed,
         grains: Grains::of_one_species(positions, velocities),
     };
@@ -529,6 +530,7 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
         collapse: Collapse::default(),
         schedule: Vec::new(),
         heating: None,
+        numerics: Default::default(),
         seed: p.seed,
         grains: Grains {
             species: grain_species,

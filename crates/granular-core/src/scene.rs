@@ -199,6 +199,44 @@ impl Default for Collapse {
     }
 }
 
+/// Numerical settings that trade speed against error (DESIGN.md §7). The defaults are what the
+/// tests prove; the benchmark report shows what each costs and saves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Numerics {
+    /// Cells are at least this many of their size class's largest diameter wide (≥ 1; wider
+    /// cells mean fewer crossings and more pairs to test).
+    #[serde(default = "unit_width")]
+    pub cell_width: f64,
+    /// Gap below which a grain touches the plate or a shaking lid, in σ: where the plate
+    /// solver stops, and so the largest plate overlap it can leave.
+    #[serde(default = "default_root_tolerance")]
+    pub root_tolerance: f64,
+}
+
+fn unit_width() -> f64 {
+    1.0
+}
+
+fn default_root_tolerance() -> f64 {
+    DEFAULT_ROOT_TOLERANCE
+}
+
+/// The plate solver's default tolerance, in σ.
+pub const DEFAULT_ROOT_TOLERANCE: f64 = 1e-12;
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Numerics {
+            cell_width: 1.0,
+            root_tolerance: DEFAULT_ROOT_TOLERANCE,
+        }
+    }
+}
+
+fn is_default_numerics(n: &Numerics) -> bool {
+    *n == Numerics::default()
+}
+
 /// A material for the collisions of grains of two species, overriding `grain_grain`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PairMaterial {
@@ -334,6 +372,8 @@ pub struct Scene {
     pub schedule: Vec<Change>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heating: Option<Heating>,
+    #[serde(default, skip_serializing_if = "is_default_numerics")]
+    pub numerics: Numerics,
     /// Seed of the scene's random numbers (initial state and any stochastic forcing).
     pub seed: u64,
     pub grains: Grains,
@@ -469,6 +509,13 @@ impl Scene {
         } else {
             check_non_negative("collapse.contact_time", self.collapse.contact_time)?;
         }
+        check_range("numerics.cell_width", self.numerics.cell_width, 1.0, 100.0)?;
+        check_range(
+            "numerics.root_tolerance",
+            self.numerics.root_tolerance,
+            1e-15,
+            1e-3,
+        )?;
         let sigma_max = self.max_diameter();
         let names = [
             "container.size[0]",

@@ -92,6 +92,16 @@ fn bad_scene_fields_are_named() {
         "collapse.contact_time",
         "0",
     );
+    check(
+        &|s| s.numerics.cell_width = 0.5,
+        "numerics.cell_width",
+        "0.5",
+    );
+    check(
+        &|s| s.numerics.root_tolerance = 0.0,
+        "numerics.root_tolerance",
+        "0",
+    );
     check(&|s| s.gravity = -1.0, "gravity", "-1");
     check(&|s| s.drive = None, "drive", "none");
     check(

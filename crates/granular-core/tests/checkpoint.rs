@@ -367,11 +367,11 @@ fn truncated_corrupted_and_foreign_files_are_refused() {
     }
 
     let mut newer = good.clone();
-    newer[8..12].copy_from_slice(&2u32.to_le_bytes());
+    newer[8..12].copy_from_slice(&3u32.to_le_bytes());
     fix_checksum(&mut newer);
     let reason = refusal(&dir, &newer);
     assert!(
-        reason.contains("format version 2") && reason.contains("reads version 1"),
+        reason.contains("format version 3") && reason.contains("reads version 2"),
         "{reason}"
     );
 

@@ -210,6 +210,7 @@ fn touching_stack(k: usize, width: f64) -> Simulation {
         collapse: Collapse::with_contact_time(CONTACT_TIME),
         schedule: Vec::new(),
         heating: None,
+        numerics: Default::default(),
         seed: 5,
         grains: granular_core::scene::Grains {
             species: vec![0; positions.len()],

@@ -508,6 +508,20 @@ impl PyScene {
         validated(scene)
     }
 
+    /// The same scene with the numerical settings changed where given.
+    #[pyo3(signature = (cell_width=None, root_tolerance=None))]
+    fn with_numerics(
+        &self,
+        cell_width: Option<f64>,
+        root_tolerance: Option<f64>,
+    ) -> PyResult<Self> {
+        let mut scene = self.inner.clone();
+        let n = &mut scene.numerics;
+        n.cell_width = cell_width.unwrap_or(n.cell_width);
+        n.root_tolerance = root_tolerance.unwrap_or(n.root_tolerance);
+        validated(scene)
+    }
+
     /// The same scene with grains placed by hand: positions and (optionally) velocities as
     /// (n, 3) float64 arrays, in σ and √(gσ).
     #[pyo3(signature = (positions, velocities=None))]
@@ -714,6 +728,16 @@ impl PyScene {
         d.set_item("contact_time", c.contact_time)?;
         d.set_item("tc_model", c.tc_model)?;
         d.set_item("resting_lift", c.resting_lift)?;
+        Ok(d)
+    }
+
+    /// Numerical settings as a dict of cell_width and root_tolerance.
+    #[getter]
+    fn numerics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let n = &self.inner.numerics;
+        let d = PyDict::new(py);
+        d.set_item("cell_width", n.cell_width)?;
+        d.set_item("root_tolerance", n.root_tolerance)?;
         Ok(d)
     }
 
@@ -941,11 +965,13 @@ impl PySimulation {
             largest_pair_overlap,
             largest_wall_overlap,
             largest_plate_jump,
+            largest_plate_gap,
         } = self.inner.diagnostics();
         let d = PyDict::new(py);
         d.set_item("largest_pair_overlap", largest_pair_overlap)?;
         d.set_item("largest_wall_overlap", largest_wall_overlap)?;
         d.set_item("largest_plate_jump", largest_plate_jump)?;
+        d.set_item("largest_plate_gap", largest_plate_gap)?;
         Ok(d)
     }
 
