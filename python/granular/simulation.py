@@ -401,6 +401,12 @@ class Simulation:
         """Total linear momentum now, in m √(gσ)."""
         return self._native.momentum()
 
+    @property
+    def bytes_per_grain(self) -> float:
+        """Memory the evolving state holds per grain, in bytes (grain arrays, events, queue,
+        cell lists; the scene's copy of the initial state not counted)."""
+        return self._native.bytes_per_grain
+
     def largest_overlap(self) -> tuple[float, int, int]:
         """Largest overlap of any two grains now, in σ, and the pair (i, j); an O(n) check."""
         return self._native.largest_overlap()

@@ -119,6 +119,11 @@ impl Grid {
         self.head.len()
     }
 
+    /// Bytes held by the cell heads and the grains' links.
+    pub fn bytes(&self) -> usize {
+        4 * (self.head.len() + self.next.len() + self.prev.len() + self.cell_of.len())
+    }
+
     pub fn coords(&self, cell: u32) -> [usize; 3] {
         let c = cell as usize;
         let nx = self.axes[0].count;
@@ -312,6 +317,30 @@ impl Grid {
             Some(i) => Err(format!("grain {i} is not in the cells it belongs to")),
             None => Ok(()),
         }
+    }
+
+    /// Follows the grains to new storage places (grain `old` is now `new_of_old[old]`), keeping
+    /// every cell's list in the same order of grains.
+    pub fn relabel(&mut self, new_of_old: &[u32]) {
+        let map = |j: u32| {
+            if j == NONE {
+                NONE
+            } else {
+                new_of_old[j as usize]
+            }
+        };
+        for h in &mut self.head {
+            *h = map(*h);
+        }
+        let n = new_of_old.len();
+        let (mut next, mut prev, mut cell_of) = (vec![NONE; n], vec![NONE; n], vec![NONE; n]);
+        for (old, &new) in new_of_old.iter().enumerate() {
+            let new = new as usize;
+            next[new] = map(self.next[old]);
+            prev[new] = map(self.prev[old]);
+            cell_of[new] = self.cell_of[old];
+        }
+        (self.next, self.prev, self.cell_of) = (next, prev, cell_of);
     }
 
     /// Puts only the grains for which `member` holds in their cells.

@@ -318,8 +318,16 @@ impl KickOrder {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Simulation {
     scene: Scene,
+    /// Per-grain state by storage place, which follows position (see `sort_in_memory`); a
+    /// grain's id is its index in the scene.
     grains: Grains,
     events: Vec<Event>,
+    /// Id of the grain stored at each place, and place of each id.
+    id_of: Vec<u32>,
+    place_of: Vec<u32>,
+    /// Event count at which grains are next sorted in memory, and the events between sorts.
+    next_sort: u64,
+    sort_every: u64,
     queue: EventQueue,
     levels: Levels,
     /// Current time, counted from `epoch`.
@@ -433,9 +441,17 @@ impl Simulation {
                 next: mean_interval * 2.0 * h.pairs as f64 / n as f64,
             }
         });
+        let sort_every = match scene.numerics.sort_interval {
+            0.0 => u64::MAX,
+            events_per_grain => ((events_per_grain * n as f64) as u64).max(1),
+        };
         let mut sim = Simulation {
             grains,
             events: vec![NO_EVENT; n],
+            id_of: (0..n as u32).collect(),
+            place_of: (0..n as u32).collect(),
+            next_sort: sort_every,
+            sort_every,
             queue: EventQueue::new(n),
             levels,
             now: 0.0,
@@ -492,6 +508,54 @@ impl Simulation {
             }
             _ => 0.0,
         };
+    }
+
+    /// Stores the grains by size class and cell, so that neighbours in space are neighbours in
+    /// memory: without it, a gas of 10⁵ grains that has mixed runs several times slower than
+    /// one of 10⁴, waiting on memory. Ids, cell lists' order and ties in the queue are kept,
+    /// so the trajectory does not change.
+    fn sort_in_memory(&mut self) {
+        self.next_sort = self.counters.events.saturating_add(self.sort_every);
+        let n = self.n();
+        let g = &self.grains;
+        let grids = &self.levels.grids;
+        let mut old_of_new: Vec<u32> = (0..n as u32).collect();
+        old_of_new.sort_by_key(|&k| {
+            let level = g.level[k as usize];
+            (level, grids[level as usize].cell_of(k as usize))
+        });
+        let mut new_of_old = vec![0u32; n];
+        for (new, &old) in old_of_new.iter().enumerate() {
+            new_of_old[old as usize] = new as u32;
+        }
+        fn gather<T: Copy>(v: &mut Vec<T>, old_of_new: &[u32]) {
+            if !v.is_empty() {
+                *v = old_of_new.iter().map(|&old| v[old as usize]).collect();
+            }
+        }
+        let g = &mut self.grains;
+        gather(&mut g.flight, &old_of_new);
+        gather(&mut g.angular_velocity, &old_of_new);
+        gather(&mut g.counter, &old_of_new);
+        gather(&mut g.last_collision, &old_of_new);
+        gather(&mut g.species, &old_of_new);
+        gather(&mut g.level, &old_of_new);
+        gather(&mut g.inv_mass, &old_of_new);
+        gather(&mut g.inv_inertia, &old_of_new);
+        gather(&mut self.events, &old_of_new);
+        for e in &mut self.events {
+            if let Kind::Pair { partner, .. } = &mut e.kind {
+                *partner = new_of_old[*partner as usize];
+            }
+        }
+        gather(&mut self.id_of, &old_of_new);
+        for (place, &id) in self.id_of.iter().enumerate() {
+            self.place_of[id as usize] = place as u32;
+        }
+        for grid in &mut self.levels.grids {
+            grid.relabel(&new_of_old);
+        }
+        self.queue.relabel(&new_of_old);
     }
 
     /// Local time of the next schedule entry: the requested cycle and phase, moved on for a
@@ -725,7 +789,7 @@ impl Simulation {
 
     /// Position of grain i now, wrapped into the box along periodic axes.
     pub fn position(&self, i: usize) -> DVec3 {
-        let f = &self.grains.flight[i];
+        let f = &self.grains.flight[self.place_of[i] as usize];
         let dt = self.now - f.t;
         let mut p = f.position + f.velocity * dt;
         p.z -= 0.5 * self.gravity * dt * dt;
@@ -738,7 +802,7 @@ impl Simulation {
     }
 
     pub fn velocity(&self, i: usize) -> DVec3 {
-        let f = &self.grains.flight[i];
+        let f = &self.grains.flight[self.place_of[i] as usize];
         let dt = self.now - f.t;
         let mut v = f.velocity;
         v.z -= self.gravity * dt;
@@ -749,21 +813,21 @@ impl Simulation {
     pub fn angular_velocity(&self, i: usize) -> DVec3 {
         self.grains
             .angular_velocity
-            .get(i)
+            .get(self.place_of[i] as usize)
             .copied()
             .unwrap_or(DVec3::ZERO)
     }
 
     pub fn species_of(&self, i: usize) -> u32 {
-        self.grains.species[i]
+        self.grains.species[self.place_of[i] as usize]
     }
 
     pub fn radius(&self, i: usize) -> f64 {
-        self.grains.flight[i].radius
+        self.grains.flight[self.place_of[i] as usize].radius
     }
 
     pub fn mass(&self, i: usize) -> f64 {
-        1.0 / self.grains.inv_mass[i]
+        1.0 / self.grains.inv_mass[self.place_of[i] as usize]
     }
 
     /// Translational and rotational kinetic energy now.
@@ -774,7 +838,10 @@ impl Simulation {
         let rotational = if self.rough {
             let g = &self.grains;
             (0..self.n())
-                .map(|i| 0.5 * g.angular_velocity[i].length_squared() / g.inv_inertia[i])
+                .map(|i| {
+                    let k = self.place_of[i] as usize;
+                    0.5 * g.angular_velocity[k].length_squared() / g.inv_inertia[k]
+                })
                 .sum()
         } else {
             0.0
@@ -797,15 +864,41 @@ impl Simulation {
     /// Largest overlap of any two grains now, and the pair (a check, O(N)).
     pub fn largest_overlap(&self) -> (f64, usize, usize) {
         let positions: Vec<DVec3> = (0..self.n()).map(|i| self.position(i)).collect();
-        let radii: Vec<f64> = self.grains.flight.iter().map(|f| f.radius).collect();
+        let radii: Vec<f64> = (0..self.n()).map(|i| self.radius(i)).collect();
         crate::cells::largest_overlap(&self.scene, &positions, &radii)
+    }
+
+    /// Memory the evolving state holds per grain, in bytes: grain arrays, events, queue, cell
+    /// lists and id maps (the scene's copy of the initial state not counted).
+    pub fn bytes_per_grain(&self) -> f64 {
+        fn size<T>(v: &[T]) -> usize {
+            std::mem::size_of_val(v)
+        }
+        let g = &self.grains;
+        let grains = size(&g.flight)
+            + size(&g.angular_velocity)
+            + size(&g.counter)
+            + size(&g.last_collision)
+            + size(&g.species)
+            + size(&g.level)
+            + size(&g.inv_mass)
+            + size(&g.inv_inertia);
+        let cells: usize = self.levels.grids.iter().map(Grid::bytes).sum();
+        let total = grains
+            + size(&self.events)
+            + size(&self.id_of)
+            + size(&self.place_of)
+            + self.queue.bytes()
+            + cells
+            + size(&self.kick_order.order);
+        total as f64 / self.n() as f64
     }
 
     /// Largest depth of any grain below the plate now (≤ 0 when every grain is above it).
     pub fn largest_plate_overlap(&self) -> f64 {
         let (zp, _) = self.plate();
         (0..self.n())
-            .map(|i| zp - (self.position(i).z - self.grains.flight[i].radius))
+            .map(|i| zp - (self.position(i).z - self.radius(i)))
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
@@ -867,8 +960,8 @@ impl Dyn<'_> {
 
 impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     fn predict_all(&mut self) {
-        for i in 0..self.sim.n() {
-            self.predict(i);
+        for id in 0..self.sim.n() {
+            self.predict(self.sim.place_of[id] as usize);
         }
     }
 
@@ -878,6 +971,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
         let mut same_instant = 0u64;
         loop {
+            if self.sim.counters.events >= self.sim.next_sort {
+                self.sim.sort_in_memory();
+            }
             let Some((i, t)) = self.sim.queue.peek() else {
                 unreachable!("a validated scene has grains, and each keeps one queue entry");
             };
@@ -978,8 +1074,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut kicked = Vec::with_capacity(2 * kicks.pairs as usize);
         for _ in 0..kicks.pairs {
             let sim = &mut *self.sim;
-            let i = sim.kick_order.next(&mut sim.rng, None);
-            let j = sim.kick_order.next(&mut sim.rng, Some(i));
+            let a = sim.kick_order.next(&mut sim.rng, None);
+            let b = sim.kick_order.next(&mut sim.rng, Some(a));
+            let (i, j) = (sim.place_of[a] as usize, sim.place_of[b] as usize);
             let rng = &mut sim.rng;
             let xi = DVec3::new(rng.normal(), rng.normal(), rng.normal()) * kicks.spread;
             self.advance_grain(i);
@@ -1337,8 +1434,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                         .map_or((0.0, 0.0), |m| (m.height(sim.now), m.phase(sim.now)));
                     recorder.records.push(CollisionRecord {
                         time,
-                        first: i as u32,
-                        second: j as u32,
+                        first: sim.id_of[i],
+                        second: sim.id_of[j],
                         first_position: g.flight[i].position,
                         second_position: g.flight[i].position - dr,
                         first_velocity: g.flight[i].velocity,

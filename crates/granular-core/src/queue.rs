@@ -1,21 +1,29 @@
 //! The event queue: one entry per grain (its earliest predicted event), kept in an indexed
-//! binary heap so that re-scheduling a grain is O(log N). Ties are broken by grain index,
-//! which keeps runs deterministic.
+//! four-ary heap so that re-scheduling a grain is O(log N). Four children share a cache line
+//! or two and the heap is half as deep as a binary one, which matters once it outgrows the
+//! cache (10⁶ grains). (time, id) orders the entries totally, so any correct heap pops them in
+//! the same order. Ties are broken by the grain's id,
+//! which keeps runs deterministic however the grains are laid out in memory.
 
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 struct Entry {
     time: f64,
+    /// Where the grain's state is stored.
     grain: u32,
+    /// The grain's id, which breaks ties (it fills what would be padding).
+    id: u32,
 }
 
 impl Entry {
     #[inline]
     fn before(&self, other: &Entry) -> bool {
-        self.time < other.time || (self.time == other.time && self.grain < other.grain)
+        self.time < other.time || (self.time == other.time && self.id < other.id)
     }
 }
+
+const ARITY: usize = 4;
 
 /// Times are kept inside the heap entries, so a sift compares neighbouring memory only.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -32,6 +40,7 @@ impl EventQueue {
                 .map(|grain| Entry {
                     time: f64::INFINITY,
                     grain,
+                    id: grain,
                 })
                 .collect(),
             slot: (0..n as u32).collect(),
@@ -44,6 +53,11 @@ impl EventQueue {
 
     pub fn is_empty(&self) -> bool {
         self.heap.is_empty()
+    }
+
+    /// Bytes held by the heap and its index.
+    pub fn bytes(&self) -> usize {
+        self.heap.len() * std::mem::size_of::<Entry>() + 4 * self.slot.len()
     }
 
     /// The grain with the earliest event, and its time.
@@ -69,6 +83,19 @@ impl EventQueue {
         }
     }
 
+    /// Follows the grains to new storage places: grain `old` is now stored at `new_of_old[old]`.
+    /// The heap keeps its shape, since ties go by id.
+    pub fn relabel(&mut self, new_of_old: &[u32]) {
+        let mut slot = vec![0u32; self.slot.len()];
+        for (old, &k) in self.slot.iter().enumerate() {
+            slot[new_of_old[old] as usize] = k;
+        }
+        for e in &mut self.heap {
+            e.grain = new_of_old[e.grain as usize];
+        }
+        self.slot = slot;
+    }
+
     /// Subtracts `shift` from every time. Rounding is monotone, so the heap order holds.
     pub fn shift_times(&mut self, shift: f64) {
         for e in &mut self.heap {
@@ -77,8 +104,8 @@ impl EventQueue {
     }
 
     /// Why this queue, as read back from a file, is not a heap over the grains with event
-    /// times `times`, if it is not.
-    pub(crate) fn check(&self, times: &[f64]) -> Result<(), String> {
+    /// times `times` and ids `ids` (by storage place), if it is not.
+    pub(crate) fn check(&self, times: &[f64], ids: &[u32]) -> Result<(), String> {
         let n = times.len();
         if self.heap.len() != n || self.slot.len() != n {
             return Err(format!(
@@ -88,12 +115,16 @@ impl EventQueue {
         }
         for (k, e) in self.heap.iter().enumerate() {
             let i = e.grain as usize;
-            if i >= n || self.slot[i] as usize != k || e.time.to_bits() != times[i].to_bits() {
+            if i >= n
+                || self.slot[i] as usize != k
+                || e.time.to_bits() != times[i].to_bits()
+                || e.id != ids[i]
+            {
                 return Err(format!(
                     "queue entry {k} does not match the events of the grains"
                 ));
             }
-            if k > 0 && e.before(&self.heap[(k - 1) / 2]) {
+            if k > 0 && e.before(&self.heap[(k - 1) / ARITY]) {
                 return Err(format!("queue entry {k} is out of heap order"));
             }
         }
@@ -103,7 +134,7 @@ impl EventQueue {
     fn sift_up(&mut self, mut k: usize) {
         let item = self.heap[k];
         while k > 0 {
-            let parent = (k - 1) / 2;
+            let parent = (k - 1) / ARITY;
             let p = self.heap[parent];
             if !item.before(&p) {
                 break;
@@ -120,16 +151,16 @@ impl EventQueue {
         let n = self.heap.len();
         let item = self.heap[k];
         loop {
-            let left = 2 * k + 1;
-            if left >= n {
+            let first = ARITY * k + 1;
+            if first >= n {
                 break;
             }
-            let right = left + 1;
-            let child = if right < n && self.heap[right].before(&self.heap[left]) {
-                right
-            } else {
-                left
-            };
+            let mut child = first;
+            for c in first + 1..(first + ARITY).min(n) {
+                if self.heap[c].before(&self.heap[child]) {
+                    child = c;
+                }
+            }
             let c = self.heap[child];
             if !c.before(&item) {
                 break;

@@ -211,6 +211,10 @@ pub struct Numerics {
     /// solver stops, and so the largest plate overlap it can leave.
     #[serde(default = "default_root_tolerance")]
     pub root_tolerance: f64,
+    /// Grains are sorted in memory by cell every this many events per grain (0: never). It
+    /// changes the speed of large runs, never the trajectory.
+    #[serde(default = "default_sort_interval")]
+    pub sort_interval: f64,
 }
 
 fn unit_width() -> f64 {
@@ -221,6 +225,10 @@ fn default_root_tolerance() -> f64 {
     DEFAULT_ROOT_TOLERANCE
 }
 
+fn default_sort_interval() -> f64 {
+    20.0
+}
+
 /// The plate solver's default tolerance, in σ.
 pub const DEFAULT_ROOT_TOLERANCE: f64 = 1e-12;
 
@@ -229,6 +237,7 @@ impl Default for Numerics {
         Numerics {
             cell_width: 1.0,
             root_tolerance: DEFAULT_ROOT_TOLERANCE,
+            sort_interval: default_sort_interval(),
         }
     }
 }
@@ -515,6 +524,12 @@ impl Scene {
             self.numerics.root_tolerance,
             1e-15,
             1e-3,
+        )?;
+        check_range(
+            "numerics.sort_interval",
+            self.numerics.sort_interval,
+            0.0,
+            1e9,
         )?;
         let sigma_max = self.max_diameter();
         let names = [

@@ -4,8 +4,8 @@
 //! in its commit. (The drive's sin and cos come from the platform's libm: the fingerprints hold for
 //! one platform and toolchain, as the determinism promise does.)
 
-use granular_core::presets::{elastic_gas, vibrated_layer, VibratedLayer};
-use granular_core::{Scene, Simulation};
+use granular_core::presets::{elastic_gas, heated_gas, vibrated_layer, VibratedLayer};
+use granular_core::{Scene, Simulation, Species};
 
 /// FNV-1a over the bits of every position, velocity and angular velocity, and the counters.
 fn fingerprint(scene: Scene, events: u64) -> u64 {
@@ -53,6 +53,39 @@ fn vibrated_layer_trajectory_is_unchanged() {
     .unwrap();
     let hash = fingerprint(scene, 300_000);
     assert_eq!(hash, LAYER, "got {hash:#x}");
+}
+
+/// Sorting grains in memory by cell changes where their state is stored, never the run: with
+/// sorts every third of an event per grain, never, or at the default interval, a heated gas
+/// (kicks pick grains by id), a mixture of size ratio 4 (two grids) and a rough layer come out
+/// bit for bit the same.
+#[test]
+fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
+    let glass = Species {
+        diameter: 4.0,
+        mass: 64.0 * 2.5 / 8.9,
+        inertia_factor: 0.4,
+    };
+    let mixture = vibrated_layer(&VibratedLayer {
+        lx: 40.0,
+        ly: 12.0,
+        depth: 5.0,
+        species: vec![Species::unit(), glass],
+        composition: vec![0.97, 0.03],
+        ..VibratedLayer::default()
+    })
+    .unwrap();
+    for scene in [heated_gas(1000, 0.1, 0.5, 3).unwrap(), mixture] {
+        let prints: Vec<u64> = [0.0, 0.3, 20.0]
+            .iter()
+            .map(|&interval| {
+                let mut s = scene.clone();
+                s.numerics.sort_interval = interval;
+                fingerprint(s, 100_000)
+            })
+            .collect();
+        assert!(prints.iter().all(|&p| p == prints[0]), "{prints:x?}");
+    }
 }
 
 const GAS: u64 = 0x365cc19300a90485;

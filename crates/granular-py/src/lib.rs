@@ -991,6 +991,12 @@ impl PySimulation {
         (p.x, p.y, p.z)
     }
 
+    /// Bytes of evolving state per grain.
+    #[getter]
+    fn bytes_per_grain(&self) -> f64 {
+        self.inner.bytes_per_grain()
+    }
+
     /// Largest overlap of two grains now (σ) and the pair.
     fn largest_overlap(&self) -> (f64, usize, usize) {
         self.inner.largest_overlap()

@@ -111,6 +111,8 @@ impl Simulation {
             ("inverse masses", g.inv_mass.len(), n),
             ("inverse inertias", g.inv_inertia.len(), n),
             ("events", self.events.len(), n),
+            ("ids by place", self.id_of.len(), n),
+            ("places by id", self.place_of.len(), n),
             ("grains in the kick order", self.kick_order.order.len(), n),
         ] {
             if len != expected {
@@ -149,8 +151,14 @@ impl Simulation {
                 return Err(format!("grain {i}'s next event does not fit the scene"));
             }
         }
+        if (0..n).any(|k| {
+            let id = self.id_of[k] as usize;
+            id >= n || self.place_of[id] as usize != k
+        }) {
+            return Err("grain ids and storage places do not match".into());
+        }
         let times: Vec<f64> = self.events.iter().map(|e| e.time).collect();
-        self.queue.check(&times)?;
+        self.queue.check(&times, &self.id_of)?;
         let mut kicked = vec![false; n];
         for &i in &self.kick_order.order {
             if i as usize >= n || std::mem::replace(&mut kicked[i as usize], true) {
