@@ -1,0 +1,44 @@
+"""The numerical settings that trade speed against error, as a scene carries them."""
+
+import pytest
+
+import granular as gr
+
+
+def test_numerics_defaults_and_round_trip(gas_scene):
+    assert gas_scene.numerics == {"cell_width": 1.0, "root_tolerance": 1e-12}
+    wide = gas_scene.with_numerics(cell_width=2.0, root_tolerance=1e-8)
+    assert wide.numerics == {"cell_width": 2.0, "root_tolerance": 1e-8}
+    assert gr.Scene.from_toml(wide.to_toml()).numerics == wide.numerics
+    assert gas_scene.numerics["cell_width"] == 1.0, "the original scene is unchanged"
+
+
+@pytest.mark.parametrize("name, value", [("cell_width", 0.5), ("cell_width", float("nan")),
+                                         ("root_tolerance", 0.0), ("root_tolerance", 0.1)])
+def test_bad_numerics_are_named(gas_scene, name, value):
+    with pytest.raises(ValueError, match=name):
+        gas_scene.with_numerics(**{name: value})
+
+
+def test_wide_cells_cross_less_and_keep_the_gas_elastic(gas_scene):
+    runs = {}
+    for width in (1.0, 2.0):
+        sim = gr.Simulation(gas_scene.with_numerics(cell_width=width))
+        before = sum(sim.kinetic_energy())
+        sim.run(events=20_000)
+        assert sum(sim.kinetic_energy()) == pytest.approx(before, rel=1e-10)
+        assert sim.largest_overlap()[0] < 1e-9
+        runs[width] = sim.counters["cell_crossings"]
+    assert runs[2.0] < 0.6 * runs[1.0]
+
+
+def test_plate_gap_is_reported_within_the_root_tolerance(layer_scene):
+    sim = gr.Simulation(layer_scene.with_numerics(root_tolerance=1e-6))
+    sim.run(cycles=3)
+    assert 0.0 <= sim.diagnostics["largest_plate_gap"] <= 1e-6 + 1e-12
+
+
+def test_bytes_per_grain_counts_the_rotation_a_rough_scene_stores(gas_scene, layer_scene):
+    smooth = gr.Simulation(gas_scene).bytes_per_grain
+    rough = gr.Simulation(layer_scene).bytes_per_grain
+    assert 100 < smooth < rough < 400
