@@ -21,6 +21,7 @@ pub mod packing;
 pub mod plate;
 pub mod presets;
 pub mod queue;
+pub mod replicas;
 pub mod rng;
 pub mod sampling;
 pub mod scene;

@@ -1,0 +1,235 @@
+//! Replicas advanced together follow, bit for bit, the trajectories they follow alone.
+
+mod common;
+
+use granular_core::replicas::{advance_all, advance_each, Stop};
+use granular_core::scene::Grains;
+use granular_core::{
+    presets, Container, Counters, Error, Progress, Scene, Side, Simulation, Snapshot, Vertical,
+};
+
+/// Everything a trajectory has reached, floats as bits (so −0 and +0 differ and NaN equals
+/// itself), with the counters and error figures.
+#[derive(Debug, PartialEq)]
+struct State {
+    time: u64,
+    positions: Vec<u64>,
+    velocities: Vec<u64>,
+    angular_velocities: Option<Vec<u64>>,
+    counters: Counters,
+    diagnostics: [u64; 3],
+    pair_virial: u64,
+}
+
+fn bits(values: &[f64]) -> Vec<u64> {
+    values.iter().map(|x| x.to_bits()).collect()
+}
+
+fn state(sim: &Simulation) -> State {
+    let s = Snapshot::of(sim);
+    let d = sim.diagnostics();
+    State {
+        time: s.time.to_bits(),
+        positions: bits(&s.positions),
+        velocities: bits(&s.velocities),
+        angular_velocities: s.angular_velocities.as_deref().map(bits),
+        counters: sim.counters(),
+        diagnostics: [
+            d.largest_pair_overlap.to_bits(),
+            d.largest_wall_overlap.to_bits(),
+            d.largest_plate_jump.to_bits(),
+        ],
+        pair_virial: sim.pair_virial().to_bits(),
+    }
+}
+
+fn heated_gases() -> Vec<Scene> {
+    (1..=4)
+        .map(|seed| presets::heated_gas(300, 0.1, 0.8, seed).unwrap())
+        .collect()
+}
+
+/// Rough layers on a shaken plate: gravity, friction, the plate solver and a schedule-free
+/// drive, at different Γ so that the replicas do different amounts of work.
+fn layers() -> Vec<Scene> {
+    [2.5, 3.0, 3.5]
+        .into_iter()
+        .map(|gamma| common::layer(10.0, 4.0, 3.0, gamma, 0.3, 0.7))
+        .collect()
+}
+
+fn alone(scenes: &[Scene], until: f64) -> Vec<State> {
+    scenes
+        .iter()
+        .map(|scene| {
+            let mut sim = Simulation::new(scene.clone()).unwrap();
+            assert_eq!(sim.advance(until, u64::MAX).unwrap(), Progress::ReachedTime);
+            state(&sim)
+        })
+        .collect()
+}
+
+fn together(scenes: &[Scene], until: f64) -> Vec<State> {
+    let mut sims: Vec<Simulation> = scenes
+        .iter()
+        .map(|s| Simulation::new(s.clone()).unwrap())
+        .collect();
+    for progress in advance_all(&mut sims, until, u64::MAX) {
+        assert_eq!(progress.unwrap(), Progress::ReachedTime);
+    }
+    sims.iter().map(state).collect()
+}
+
+#[test]
+fn heated_gases_together_follow_their_trajectories_alone() {
+    let scenes = heated_gases();
+    let expected = alone(&scenes, 3.0);
+    assert_eq!(together(&scenes, 3.0), expected);
+    // the replicas differ from each other: the comparison above is not trivially true
+    assert_ne!(expected[0].positions, expected[1].positions);
+    assert!(expected.iter().all(|s| s.counters.kicks > 0));
+}
+
+#[test]
+fn vibrated_layers_together_follow_their_trajectories_alone() {
+    let scenes = layers();
+    let until = 3.0 / scenes[0].drive.unwrap().frequency;
+    let expected = alone(&scenes, until);
+    assert_eq!(together(&scenes, until), expected);
+    assert!(expected.iter().all(|s| s.counters.plate_collisions > 0));
+}
+
+#[test]
+fn the_number_of_threads_changes_nothing() {
+    let scenes = heated_gases();
+    let expected = alone(&scenes, 2.0);
+    for threads in [1, 3] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        assert_eq!(
+            pool.install(|| together(&scenes, 2.0)),
+            expected,
+            "{threads} threads"
+        );
+    }
+}
+
+#[test]
+fn chunked_replicas_with_their_own_stops_match_single_runs() {
+    // Each replica stops at its own time or event budget, in chunks of events, as the Python
+    // bindings drive them; a replica that has arrived is simply left out of later chunks.
+    let scenes = heated_gases();
+    let stops = [
+        Stop {
+            until: 1.5,
+            max_events: u64::MAX,
+        },
+        Stop {
+            until: 2.5,
+            max_events: u64::MAX,
+        },
+        Stop {
+            until: f64::INFINITY,
+            max_events: 12_345,
+        },
+        Stop {
+            until: 0.5,
+            max_events: u64::MAX,
+        },
+    ];
+    let expected: Vec<State> = scenes
+        .iter()
+        .zip(&stops)
+        .map(|(scene, stop)| {
+            let mut sim = Simulation::new(scene.clone()).unwrap();
+            sim.advance(stop.until, stop.max_events).unwrap();
+            state(&sim)
+        })
+        .collect();
+
+    let mut sims: Vec<Simulation> = scenes
+        .iter()
+        .map(|s| Simulation::new(s.clone()).unwrap())
+        .collect();
+    let mut left: Vec<u64> = stops.iter().map(|s| s.max_events).collect();
+    let mut active: Vec<usize> = (0..sims.len()).collect();
+    const CHUNK: u64 = 1000;
+    while !active.is_empty() {
+        let mut running: Vec<&mut Simulation> = sims
+            .iter_mut()
+            .enumerate()
+            .filter(|(k, _)| active.contains(k))
+            .map(|(_, s)| s)
+            .collect();
+        let chunk: Vec<Stop> = active
+            .iter()
+            .map(|&k| Stop {
+                until: stops[k].until,
+                max_events: left[k].min(CHUNK),
+            })
+            .collect();
+        let before: Vec<u64> = running.iter().map(|s| s.counters().events).collect();
+        let progress = advance_each(&mut running, &chunk);
+        let after: Vec<u64> = running.iter().map(|s| s.counters().events).collect();
+        let mut still = Vec::new();
+        for (j, &k) in active.iter().enumerate() {
+            left[k] -= after[j] - before[j];
+            if progress[j].as_ref().unwrap() == &Progress::EventBudgetUsed && left[k] > 0 {
+                still.push(k);
+            }
+        }
+        active = still;
+    }
+    let got: Vec<State> = sims.iter().map(state).collect();
+    assert_eq!(got, expected);
+    assert_eq!(sims[2].counters().events, 12_345);
+}
+
+/// Four grains in a row between two walls exactly four diameters apart: events repeat at one
+/// instant, and the engine says so.
+fn jammed_row() -> Scene {
+    let mut scene = presets::elastic_gas(256, 0.1, 1).unwrap();
+    scene.container = Container::new(
+        [4.0, 3.0, 3.0],
+        Side::Walls,
+        Side::Periodic,
+        Vertical::Periodic,
+    );
+    let mut velocities = vec![[0.0; 3]; 4];
+    velocities[0] = [1.0, 0.0, 0.0];
+    scene.grains = Grains {
+        species: vec![0; 4],
+        positions: (0..4).map(|k| [0.5 + k as f64, 1.5, 1.5]).collect(),
+        velocities,
+        angular_velocities: None,
+    };
+    scene
+}
+
+#[test]
+fn a_failing_replica_does_not_stop_the_others() {
+    let mut scenes = heated_gases();
+    scenes.insert(1, jammed_row());
+    let mut sims: Vec<Simulation> = scenes
+        .iter()
+        .map(|s| Simulation::new(s.clone()).unwrap())
+        .collect();
+    let progress = advance_all(&mut sims, 1.0, u64::MAX);
+    assert!(matches!(progress[1], Err(Error::Stalled { .. })));
+    let expected = alone(&heated_gases(), 1.0);
+    let got: Vec<State> = sims
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| k != 1)
+        .map(|(_, s)| state(s))
+        .collect();
+    assert_eq!(got, expected);
+}
+
+#[test]
+fn no_replicas_is_no_work() {
+    let mut sims: Vec<Simulation> = Vec::new();
+    assert!(advance_all(&mut sims, 1.0, u64::MAX).is_empty());
+}
