@@ -31,6 +31,7 @@ mod checkpoint;
 mod measure;
 mod observables;
 mod packing;
+mod replicas;
 mod state;
 
 create_exception!(
@@ -1066,6 +1067,7 @@ fn _granular(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(measure::take_collision_records, m)?)?;
     m.add_function(wrap_pyfunction!(measure::boundary_momentum, m)?)?;
     m.add_class::<measure::PyCollisionRates>()?;
+    m.add_function(wrap_pyfunction!(replicas::advance_replicas, m)?)?;
     m.add("SceneError", m.py().get_type::<SceneError>())?;
     m.add("RunError", m.py().get_type::<RunError>())?;
     checkpoint::register(m)?;
