@@ -28,6 +28,9 @@ __all__ = ["Simulation"]
 #: Most events handled by one native call; bounds the delay before Ctrl-C is seen.
 CHUNK_EVENTS = 200_000
 
+#: How a progress bar names the unit of each kind of duration.
+UNITS = {"time": "τ", "cycles": "cycles", "events": "events"}
+
 #: Format of the note that :meth:`Simulation.save` stores beside the engine's state (JSON):
 #: 1 holds the scene and its parameters; 2 adds ``format`` and the running averages,
 #: ``observers``, each ``{"kind": class name, "state": base64 of its bytes}`` (and
@@ -77,35 +80,19 @@ class Simulation:
         :class:`granular.RunError` (a ``RuntimeError``) if grains jam so that events repeat
         without time advancing.
         """
-        given = {k: v for k, v in (("time", time), ("cycles", cycles), ("events", events)) if v is not None}
-        if len(given) != 1:
-            got = ", ".join(f"{k}={v!r}" for k, v in given.items()) or "none of them"
-            raise ValueError(f"run() takes exactly one of time=, cycles= or events=; got {got}")
-        (name, value), = given.items()
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise ValueError(f"invalid {name} = {value!r}: must be a number")
+        name, value = duration("run", time, cycles, events)
         start_time = self._native.time
         start_events = self._native.counters["events"]
 
+        budget = None
         if name == "events":
-            if not isinstance(value, numbers.Integral) or value < 0:
-                raise ValueError(f"invalid events = {value!r}: must be an integer >= 0")
-            budget = int(value)
-            until = math.inf
-            total, unit = budget, "events"
+            budget, until = value, math.inf
+        elif name == "time":
+            until = start_time + value
         else:
-            value = float(value)
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"invalid {name} = {value!r}: must be a finite number >= 0")
-            if name == "time":
-                until = start_time + value
-                total, unit = value, "τ"
-            else:
-                until = self._native.time_after_cycles(value)
-                total, unit = value, "cycles"
-            budget = None
+            until = self._native.time_after_cycles(value)
 
-        bar, own_bar = _progress_bar(progress, total, unit)
+        bar, own_bar = _progress_bar(progress, value, UNITS[name])
         try:
             shown = 0.0
             while True:
@@ -549,6 +536,27 @@ def _observers(entries: Any, where: str) -> dict[str, Any]:
             raise _granular.CheckpointError(
                 f"{where}: running average {name!r} cannot be read back: {error}") from None
     return observers
+
+
+def duration(caller: str, time: Any, cycles: Any, events: Any) -> tuple[str, float | int]:
+    """The one duration of ``time``, ``cycles`` and ``events`` that is given, as (name, value):
+    a finite float >= 0 for time and cycles, an int >= 0 for events; a ValueError naming
+    ``caller`` or the argument otherwise."""
+    given = {k: v for k, v in (("time", time), ("cycles", cycles), ("events", events)) if v is not None}
+    if len(given) != 1:
+        got = ", ".join(f"{k}={v!r}" for k, v in given.items()) or "none of them"
+        raise ValueError(f"{caller}() takes exactly one of time=, cycles= or events=; got {got}")
+    (name, value), = given.items()
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"invalid {name} = {value!r}: must be a number")
+    if name == "events":
+        if not isinstance(value, numbers.Integral) or value < 0:
+            raise ValueError(f"invalid events = {value!r}: must be an integer >= 0")
+        return name, int(value)
+    value = float(value)
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f"invalid {name} = {value!r}: must be a finite number >= 0")
+    return name, value
 
 
 def _index(name: str, value: Any) -> int:
