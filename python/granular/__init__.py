@@ -26,18 +26,24 @@ velocity histograms, pair correlations, all computed in the engine) and
 Data: ``granular.dataset`` (the Parquet dataset a run writes: :class:`DatasetWriter`,
 :func:`read_dataset`), ``granular.export`` (LAMMPS dumps for OVITO, VTK files for
 ParaView) and ``granular.units`` (SI and back, the drive's parametrizations).
+
+Many runs: :func:`run_replicas` advances several simulations in parallel in one call, and
+:func:`sweep` runs a grid of parameter points into one resumable Parquet dataset, here or
+on any ``concurrent.futures`` executor (a Dask cluster's included).
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from . import dataset, export, observables, packing, schedule, theory, units
+from . import dataset, export, observables, packing, replicas, schedule, sweeps, theory, units
 from ._files import WriteError
 from ._granular import CheckpointError, RunError, SceneError
 from .dataset import DatasetWriter, read_dataset
 from .scene import Scene, Species
 from .schedule import Change, gamma_ramp
+from .replicas import run_replicas
 from .simulation import Simulation
 from .snapshot import Snapshot
+from .sweeps import SweepError, SweepResult, read_sweep, sweep
 from .units import Units
 
 try:
@@ -48,5 +54,6 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 __all__ = [
     "Scene", "Species", "Change", "gamma_ramp", "Simulation", "Snapshot", "SceneError", "RunError",
     "CheckpointError", "WriteError", "DatasetWriter", "read_dataset", "Units", "dataset", "export",
-    "observables", "packing", "schedule", "theory", "units", "__version__",
+    "observables", "packing", "schedule", "theory", "units", "__version__", "run_replicas", "replicas",
+    "sweep", "read_sweep", "SweepResult", "SweepError", "sweeps",
 ]
