@@ -328,6 +328,9 @@ pub struct Simulation {
     /// Event count at which grains are next sorted in memory, and the events between sorts.
     next_sort: u64,
     sort_every: u64,
+    /// Grain events processed at the present instant without time moving on, over calls, so
+    /// that a run in chunks still recognises a jam.
+    same_instant: u64,
     queue: EventQueue,
     levels: Levels,
     /// Current time, counted from `epoch`.
@@ -452,6 +455,7 @@ impl Simulation {
             place_of: (0..n as u32).collect(),
             next_sort: sort_every,
             sort_every,
+            same_instant: 0,
             queue: EventQueue::new(n),
             levels,
             now: 0.0,
@@ -969,7 +973,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut until_local = until - self.sim.epoch;
         let mut done = 0u64;
         let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
-        let mut same_instant = 0u64;
         loop {
             if self.sim.counters.events >= self.sim.next_sort {
                 self.sim.sort_in_memory();
@@ -1004,15 +1007,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 return Ok(Progress::EventBudgetUsed);
             }
             if t == self.sim.now {
-                same_instant += 1;
-                if same_instant > stall_limit {
+                self.sim.same_instant += 1;
+                if self.sim.same_instant > stall_limit {
                     return Err(Error::Stalled {
                         time: self.sim.epoch + t,
-                        events: same_instant,
+                        events: self.sim.same_instant,
                     });
                 }
             } else {
-                same_instant = 0;
+                self.sim.same_instant = 0;
             }
             if t > REORIGIN_AFTER {
                 let shift = self.reorigin(t);

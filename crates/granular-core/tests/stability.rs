@@ -261,6 +261,24 @@ fn regression_a_row_jammed_between_two_walls_stops_with_an_error_instead_of_hang
 }
 
 #[test]
+fn regression_a_jam_is_recognised_in_a_run_of_short_calls() {
+    // The count of events at one instant used to restart with every call, so a run in chunks
+    // shorter than the stall limit went on forever.
+    let mut sim = touching_stack(4, 4.0);
+    let mut outcome = Ok(granular_core::Progress::EventBudgetUsed);
+    for _ in 0..10_000 {
+        outcome = sim.advance(1.0, 1000);
+        if !matches!(outcome, Ok(granular_core::Progress::EventBudgetUsed)) {
+            break;
+        }
+    }
+    assert!(
+        matches!(outcome, Err(granular_core::Error::Stalled { .. })),
+        "{outcome:?}"
+    );
+}
+
+#[test]
 fn case_6_a_dense_elastic_crystal_near_close_packing() {
     // 4·7³ grains fill the FCC lattice exactly; φ = 0.72 is 97% of close packing.
     let n = 4 * 7 * 7 * 7;
