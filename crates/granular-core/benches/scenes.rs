@@ -1,7 +1,9 @@
 //! Criterion benchmarks of the standard scenes (DESIGN.md §7): events per second, with the
 //! error figures of the same run printed beside them (energy drift, largest overlaps).
 //!
-//! `cargo bench -p granular-core` runs them; `cargo test --benches` runs each once.
+//! `cargo bench -p granular-core` runs them; `cargo test --benches` runs each once, after a
+//! warm-up cut short (see [`equilibrated`]). The report in `benchmarks/` runs the same scenes at
+//! their full sizes, from 10³ to 10⁶ grains.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use granular_core::presets::{elastic_gas, heated_gas, vibrated_layer, VibratedLayer};
@@ -10,9 +12,17 @@ use granular_core::Species;
 
 const EVENTS: u64 = 200_000;
 
-/// An equilibrated simulation to clone for each measured batch.
+/// An equilibrated simulation to clone for each measured batch. Under `cargo test --benches`
+/// (no `--bench` argument) each benchmark runs once only to show that it works, so the warm-up
+/// is cut to a twentieth.
 fn equilibrated(mut sim: Simulation, warmup_events: u64) -> Simulation {
-    sim.advance(f64::INFINITY, warmup_events).unwrap();
+    let benchmarking = std::env::args().any(|a| a == "--bench");
+    let events = if benchmarking {
+        warmup_events
+    } else {
+        warmup_events / 20
+    };
+    sim.advance(f64::INFINITY, events).unwrap();
     sim
 }
 
@@ -157,6 +167,23 @@ fn b3_sampling_cost(c: &mut Criterion) {
     group.finish();
 }
 
+fn b4_3d_layer(c: &mut Criterion) {
+    // The seed's figure 4.6 layer, 6 deep at Γ = 3, f* = 0.27, on a 30σ × 30σ patch of its
+    // 100σ × 100σ plate (5 400 grains).
+    let layer = VibratedLayer {
+        lx: 30.0,
+        ly: 30.0,
+        depth: 6.0,
+        f_star: 0.27,
+        ..VibratedLayer::default()
+    };
+    let sim = Simulation::new(vibrated_layer(&layer).unwrap()).unwrap();
+    let sim = equilibrated(sim, 2_000_000);
+    bench_scene(c, "B4 3d layer 30x30 N=5400 gamma=3", sim, |s| {
+        kinetic(s) + s.potential_energy()
+    });
+}
+
 fn b5_bidisperse_layer(c: &mut Criterion) {
     // The seed's chapter 3 mixture: bronze with 1% glass grains four times larger, 8 deep
     // at Γ = 5.2, f* = 0.8 (its 69 Hz), in a 200σ × 12σ layer, with the small subharmonic
@@ -191,6 +218,7 @@ criterion_group!(
     b3_quasi_2d_layer,
     b3_smooth_against_frictional,
     b3_sampling_cost,
+    b4_3d_layer,
     b5_bidisperse_layer
 );
 criterion_main!(benches);
