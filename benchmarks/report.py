@@ -1,0 +1,875 @@
+#!/usr/bin/env python3
+"""The speed-against-error report (DESIGN.md §7): the standard scenes B1–B5, how their cost grows
+with N, the memory each grain takes, one curve per knob that trades speed for error, and what the
+Python layer adds to a run.
+
+    python benchmarks/report.py --out benchmarks/report --quick      # a few minutes
+    python benchmarks/report.py --out benchmarks/report              # 10³ to 10⁶ grains, up to an hour
+
+Writes ``report.md``, one PNG per figure and ``results.json`` (every measurement) into ``--out``,
+printing each measurement as it finishes. Everything is run through the public Python API; the
+Python-layer comparison also runs the Rust example ``crates/granular-core/examples/rate.rs``.
+
+Units: σ = 1, m = 1, g = 1 (times in √(σ/g), energies in m g σ).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+import granular as gr
+
+REPOSITORY = Path(__file__).resolve().parent.parent
+
+#: The size at which the issue's rate targets and the published peers are quoted: 4·14³ grains,
+#: a whole face-centred cubic lattice.
+REFERENCE_N = 10_976
+
+
+# ----------------------------------------------------------------------------------- tiers
+
+@dataclass(frozen=True)
+class Tier:
+    """How long each measurement runs, and at which knob values."""
+
+    name: str
+    sizes: tuple[int, ...]
+    #: Pair collisions per grain before a gas is timed (its lattice start forgotten).
+    warmup_collisions: int
+    #: Timed events of each gas measurement.
+    gas_events: int
+    #: Drive cycles before a layer is timed, and timed cycles.
+    layer_warmup_cycles: float
+    layer_cycles: float
+    #: Energy readings per timed cycle (taken between timed stretches, not timed themselves).
+    readings_per_cycle: int
+    contact_times: tuple[float, ...]
+    crossover_velocities: tuple[float, ...]
+    root_tolerances: tuple[float, ...]
+    cell_widths: tuple[float, ...]
+    #: Timed events of the Python-against-Rust comparison, and how often each side runs.
+    overhead_events: int
+    overhead_repeats: int
+    #: Largest number of warm-up events of a gas (None: as many as the collisions need).
+    warmup_event_cap: int | None = None
+    #: B4's plate side and B5's length in σ (the shorter tiers run smaller patches of them).
+    b4_side: float = 100.0
+    b5_length: float = 200.0
+
+
+TIERS = {
+    "full": Tier(
+        name="full", sizes=(1_000, 10_000, 100_000, 1_000_000), warmup_collisions=20,
+        gas_events=2_000_000, layer_warmup_cycles=10, layer_cycles=8, readings_per_cycle=8,
+        contact_times=(1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3),
+        crossover_velocities=(0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
+        root_tolerances=(1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4),
+        cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0),
+        overhead_events=1_000_000, overhead_repeats=5,
+    ),
+    "quick": Tier(
+        name="quick", sizes=(1_000, 10_000), warmup_collisions=20,
+        gas_events=500_000, layer_warmup_cycles=2, layer_cycles=2, readings_per_cycle=4,
+        contact_times=(1e-6, 1e-5, 1e-4, 1e-3),
+        crossover_velocities=(0.1, 0.3, 1.0, 3.0),
+        root_tolerances=(1e-12, 1e-9, 1e-6, 1e-4),
+        cell_widths=(1.0, 1.5, 2.0, 2.5),
+        overhead_events=1_000_000, overhead_repeats=3, b4_side=40.0, b5_length=100.0,
+    ),
+    # A check that every part of the report runs; its numbers mean nothing.
+    "smoke": Tier(
+        name="smoke", sizes=(1_000,), warmup_collisions=1, warmup_event_cap=20_000,
+        gas_events=20_000, layer_warmup_cycles=0, layer_cycles=1 / 32, readings_per_cycle=32,
+        contact_times=(1e-5, 1e-4), crossover_velocities=(1.0, 3.0), root_tolerances=(1e-12, 1e-6),
+        cell_widths=(1.0, 2.0), overhead_events=20_000, overhead_repeats=1, b4_side=40.0, b5_length=100.0,
+    ),
+}
+
+
+# ----------------------------------------------------------------------------------- scenes
+
+def b1(n: int, phi: float) -> gr.Scene:
+    """B1: elastic smooth monodisperse spheres in a periodic cube, T = 1."""
+    return gr.Scene.elastic_gas(n, phi, seed=1)
+
+
+def b2(n: int, phi: float) -> gr.Scene:
+    """B2: the white-noise-heated gas at e = 0.5 (seed chapter 5), heated for T = 1."""
+    return gr.Scene.heated_gas(n, phi, restitution=0.5, seed=1)
+
+
+def b3() -> gr.Scene:
+    """B3: the seed's quasi-2d layer (section 4.4.1), 200σ × 10σ, 4.45 deep (8 900 grains),
+    Γ = 3, f* = 0.3, e0 = 0.7, μ = 0.5, β0 = 0.35."""
+    return gr.Scene.vibrated_layer()
+
+
+def b4(side: float = 100.0) -> gr.Scene:
+    """B4: the 3d layer of the seed's figure 4.6, 100σ × 100σ, 6 deep, Γ = 3, f* = 0.27."""
+    return gr.Scene.vibrated_layer(lx=side, ly=side, depth=6, gamma=3.0, f_star=0.27)
+
+
+def b5(length: float = 200.0) -> gr.Scene:
+    """B5: the seed's chapter 3 mixture, bronze with 1% glass grains four times larger
+    (density ratio 2.5/8.9), 8 deep in 200σ × 12σ, Γ = 5.2, f* = 0.8, with the subharmonic
+    A₂ = 0.01 A at Δφ = π/2 that moves kinks (as the criterion bench builds it)."""
+    glass = gr.Species(4.0, mass=64.0 * 2.5 / 8.9)
+    return gr.Scene.vibrated_layer(lx=length, ly=12, depth=8, gamma=5.2, f_star=0.8,
+                                   species=[gr.Species(1.0), glass], composition=[0.99, 0.01],
+                                   subharmonic=0.01, phase=math.pi / 2)
+
+
+def rough_layer(n: int) -> gr.Scene:
+    """B4's layer on a square plate sized for about n grains: the rough scene whose memory
+    per grain is measured."""
+    side = max(3.0, math.sqrt(n / 6.0))
+    return gr.Scene.vibrated_layer(lx=side, ly=side, depth=6, gamma=3.0, f_star=0.27)
+
+
+# ----------------------------------------------------------------------------------- measuring
+
+def say(text: str) -> None:
+    print(text, flush=True)
+
+
+def timed_run(sim: gr.Simulation, pieces: int, *, events: int | None = None,
+              cycles: float | None = None) -> dict:
+    """Runs ``events`` events or ``cycles`` drive cycles in ``pieces`` stretches, each timed
+    with perf_counter around ``sim.run``; reads energies and momentum between stretches, outside
+    the timing. Returns the counts, the seconds and the error figures of the stretch; with
+    ``cycles``, the standard error of the kinetic energy is that of the per-cycle means."""
+    n = sim.n
+    before, cycles_before = sim.counters, sim.cycles
+    kinetic_before, momentum_before = sum(sim.kinetic_energy()), np.array(sim.momentum())
+    seconds, cpu_seconds, kinetic, temperature = 0.0, 0.0, [], []
+    for k in range(pieces):
+        start, cpu = time.perf_counter(), time.process_time()
+        if events is not None:
+            sim.run(events=events // pieces + (1 if k < events % pieces else 0))
+        else:
+            sim.run(cycles=cycles / pieces)
+        seconds += time.perf_counter() - start
+        cpu_seconds += time.process_time() - cpu
+        translational, rotational = sim.kinetic_energy()
+        kinetic.append((translational + rotational) / n)
+        temperature.append(2.0 * translational / (3.0 * n))
+    after = sim.counters
+    done = {k: after[k] - before[k] for k in after}
+    collisions = done["pair_collisions"]
+    result = {
+        "seconds": seconds,
+        # below 1 when other work took the core for part of the run
+        "cpu_share": cpu_seconds / seconds,
+        "events": done["events"],
+        "pair_collisions": collisions,
+        "plate_collisions": done["plate_collisions"],
+        "wall_collisions": done["wall_collisions"],
+        "cell_crossings": done["cell_crossings"],
+        "protected_collisions": done["protected_collisions"],
+        "resting_lifts": done["resting_lifts"],
+        "events_per_second": done["events"] / seconds,
+        "collisions_per_second": collisions / seconds,
+        "seconds_per_collision": seconds / collisions if collisions else math.nan,
+        "protected_fraction": done["protected_collisions"] / collisions if collisions else math.nan,
+        "energy_drift": (sum(sim.kinetic_energy()) - kinetic_before) / kinetic_before,
+        "momentum_change_per_collision":
+            float(np.linalg.norm(np.array(sim.momentum()) - momentum_before)) / collisions
+            if collisions else math.nan,
+        **sim.diagnostics,
+    }
+    if cycles is not None:
+        whole = float(cycles).is_integer() and cycles >= 2
+        per_cycle = np.reshape(kinetic, (round(cycles), -1)).mean(axis=1) if whole else []
+        result["cycles"] = sim.cycles - cycles_before
+        result["cycles_per_hour"] = result["cycles"] / seconds * 3600.0
+        result["kinetic_per_grain"] = float(np.mean(kinetic))
+        result["kinetic_per_grain_error"] = standard_error(per_cycle)
+    else:
+        result["temperature"] = float(np.mean(temperature))
+        result["temperature_error"] = standard_error(temperature)
+    return result
+
+
+def standard_error(values) -> float:
+    """Standard error of the mean of ``values`` (NaN for fewer than two)."""
+    return float(np.std(values, ddof=1) / math.sqrt(len(values))) if len(values) > 1 else math.nan
+
+
+def equilibrate_gas(sim: gr.Simulation, tier: Tier) -> None:
+    """Runs until every grain has had ``tier.warmup_collisions`` pair collisions on average."""
+    target = tier.warmup_collisions * sim.n
+    cap = math.inf if tier.warmup_event_cap is None else tier.warmup_event_cap
+    while sim.counters["pair_collisions"] < target and sim.counters["events"] < cap:
+        sim.run(events=int(min(sim.n, cap - sim.counters["events"])) or 1)
+
+
+def measure_gas(gas: gr.Scene, tier: Tier, **labels) -> dict:
+    sim = gr.Simulation(gas)
+    equilibrate_gas(sim, tier)
+    warmup = sim.counters
+    result = timed_run(sim, pieces=10, events=tier.gas_events)
+    return {**labels, "n": sim.n, "warmup_events": warmup["events"],
+            "warmup_collisions_per_grain": warmup["pair_collisions"] / sim.n, **result}
+
+
+def measure_layer(layer: gr.Scene, tier: Tier, **labels) -> dict:
+    sim = gr.Simulation(layer)
+    if tier.layer_warmup_cycles:
+        sim.run(cycles=tier.layer_warmup_cycles)
+    pieces = max(1, round(tier.layer_cycles * tier.readings_per_cycle))
+    result = timed_run(sim, pieces=pieces, cycles=tier.layer_cycles)
+    return {**labels, "n": sim.n, **result}
+
+
+def show(record: dict) -> dict:
+    parts = [f"{record['scene']:<4} {record.get('variant', ''):<22} N={record['n']:<8}",
+             f"{record['events_per_second']:.3g} events/s", f"{record['collisions_per_second']:.3g} collisions/s"]
+    if "cycles_per_hour" in record:
+        parts.append(f"{record['cycles_per_hour']:.3g} cycles/h")
+        parts.append(f"protected {record['protected_fraction']:.2e}")
+        parts.append(f"plate gap {record['largest_plate_gap']:.1e}")
+    else:
+        parts.append(f"drift {record['energy_drift']:+.1e}")
+        parts.append(f"T {record['temperature']:.4f}")
+    parts.append(f"overlap {record['largest_pair_overlap']:.1e}")
+    parts.append(f"({record['seconds']:.1f} s, CPU share {record['cpu_share']:.2f})")
+    say("  ".join(parts))
+    return record
+
+
+# ----------------------------------------------------------------------------------- sections
+
+def gases(tier: Tier, sizes: tuple[int, ...]) -> list[dict]:
+    """B1 and B2 at every size, and B1 at the reference size of the targets."""
+    records = []
+    for phi in (0.30, 0.45):
+        for n in sorted(set(sizes) | {REFERENCE_N}):
+            records.append(show(measure_gas(b1(n, phi), tier, scene="B1", variant=f"φ={phi:.2f}",
+                                            packing_fraction=phi)))
+    for phi in (0.0429, 0.214):
+        for n in sorted(sizes):
+            records.append(show(measure_gas(b2(n, phi), tier, scene="B2", variant=f"e=0.5 φ={phi}",
+                                            packing_fraction=phi)))
+    return records
+
+
+def layers(tier: Tier) -> list[dict]:
+    side, length = tier.b4_side, tier.b5_length
+    return [show(measure_layer(layer, tier, scene=name, variant=variant))
+            for name, variant, layer in (("B3", "200σ×10σ Γ=3 f*=0.3", b3()),
+                                         ("B4", f"{side:g}σ×{side:g}σ Γ=3 f*=0.27", b4(side)),
+                                         ("B5", f"{length:g}σ×12σ 1% d=4 Γ=5.2", b5(length)))]
+
+
+def knobs(tier: Tier) -> dict[str, list[dict]]:
+    """One sweep per knob: collapse protection, the e(v_n) crossover and the root tolerance on
+    B3; the cell width on B1 at the reference size."""
+    curves: dict[str, list[dict]] = {"contact_time": [], "crossover_velocity": [], "root_tolerance": [],
+                                     "cell_width": []}
+    base = b3()
+    for tc in tier.contact_times:
+        curves["contact_time"].append(show(measure_layer(
+            base.with_collapse(contact_time=tc), tier, scene="B3", variant=f"t_c={tc:g}", knob=tc)))
+    for vc in tier.crossover_velocities:
+        material = {**base.grain_grain, "crossover_velocity": vc}
+        curves["crossover_velocity"].append(show(measure_layer(
+            base.with_materials(grain_grain=material, grain_wall=material), tier, scene="B3",
+            variant=f"v_c={vc:g}", knob=vc)))
+    for tolerance in tier.root_tolerances:
+        curves["root_tolerance"].append(show(measure_layer(
+            base.with_numerics(root_tolerance=tolerance), tier, scene="B3", variant=f"tol={tolerance:g}",
+            knob=tolerance)))
+    for key in ("contact_time", "crossover_velocity", "root_tolerance"):
+        reference = curves[key][0]["kinetic_per_grain"]
+        for r in curves[key]:
+            r["kinetic_deviation"] = r["kinetic_per_grain"] / reference - 1.0
+    for phi in (0.30, 0.45):
+        for width in tier.cell_widths:
+            curves["cell_width"].append(show(measure_gas(
+                b1(REFERENCE_N, phi).with_numerics(cell_width=width), tier, scene="B1",
+                variant=f"φ={phi:.2f} width={width:g}", packing_fraction=phi, knob=width)))
+    return curves
+
+
+def resident_kib() -> tuple[int, int]:
+    """(VmRSS, VmHWM) of this process in KiB, from /proc/self/status."""
+    values = {}
+    with open("/proc/self/status") as status:
+        for line in status:
+            key, _, rest = line.partition(":")
+            if key in ("VmRSS", "VmHWM"):
+                values[key] = int(rest.split()[0])
+    return values["VmRSS"], values["VmHWM"]
+
+
+def memory_probe(kind: str, n: int) -> dict:
+    """Runs in a fresh process: the resident memory before the scene is built, after it, and
+    after the simulation is built and has run two events per grain (every structure touched)."""
+    start, _ = resident_kib()
+    scene = b1(n, 0.30) if kind == "smooth" else rough_layer(n)
+    with_scene, _ = resident_kib()
+    sim = gr.Simulation(scene)
+    sim.run(events=2 * sim.n)
+    running, peak = resident_kib()
+    return {"kind": kind, "n": sim.n, "rough": sim.is_rough,
+            "scene_bytes_per_grain": (with_scene - start) * 1024 / sim.n,
+            "engine_bytes_per_grain": (running - with_scene) * 1024 / sim.n,
+            "peak_bytes_per_grain": (peak - start) * 1024 / sim.n}
+
+
+def memory(sizes: tuple[int, ...]) -> list[dict]:
+    """Bytes per grain, each size in its own process, smooth (B1 φ = 0.30) and rough (a B4 layer)."""
+    records = []
+    for kind in ("smooth", "rough"):
+        for n in sorted(sizes):
+            out = subprocess.run([sys.executable, __file__, "--memory-probe", kind, str(n)],
+                                 check=True, capture_output=True, text=True).stdout
+            record = json.loads(out.strip().splitlines()[-1])
+            say(f"memory {kind:<6} N={record['n']:<8} engine {record['engine_bytes_per_grain']:.0f} B/grain, "
+                f"scene {record['scene_bytes_per_grain']:.0f} B/grain, "
+                f"peak {record['peak_bytes_per_grain']:.0f} B/grain")
+            records.append(record)
+    return records
+
+
+def rate_example() -> Path:
+    """Builds the Rust example once and returns its path."""
+    subprocess.run(["cargo", "build", "--quiet", "--release", "-p", "granular-core", "--example", "rate"],
+                   cwd=REPOSITORY, check=True)
+    metadata = json.loads(subprocess.run(["cargo", "metadata", "--format-version", "1", "--no-deps"],
+                                         cwd=REPOSITORY, check=True, capture_output=True, text=True).stdout)
+    return Path(metadata["target_directory"]) / "release" / "examples" / "rate"
+
+
+def python_overhead(tier: Tier, skip_rust: bool) -> dict:
+    """B1 at φ = 0.30 and the reference size: the same warm-up and timed events from the same
+    scene, run by ``sim.run(events=...)`` and by the Rust example, alternately; the fastest run
+    of each side is compared."""
+    scene = b1(REFERENCE_N, 0.30)
+    warmup = 40 * REFERENCE_N  # about 25 collisions per grain at this density
+    record = {"scene": "B1", "variant": "φ=0.30", "n": scene.n, "warmup_events": warmup,
+              "events": tier.overhead_events, "python_seconds": [], "rust_seconds": []}
+    binary = None
+    if skip_rust:
+        record["rust_skipped"] = "--skip-rust"
+    else:
+        try:
+            binary = rate_example()
+        except (OSError, subprocess.CalledProcessError) as error:
+            record["rust_skipped"] = f"the Rust example could not be built ({error})"
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "scene.toml"
+        path.write_text(scene.to_toml())
+        for _ in range(tier.overhead_repeats):
+            sim = gr.Simulation(scene)
+            sim.run(events=warmup)
+            before = sim.counters["pair_collisions"]
+            start = time.perf_counter()
+            sim.run(events=tier.overhead_events)
+            record["python_seconds"].append(time.perf_counter() - start)
+            record["python_pair_collisions"] = sim.counters["pair_collisions"] - before
+            if binary is not None:
+                out = subprocess.run([str(binary), str(path), str(warmup), str(tier.overhead_events)],
+                                     check=True, capture_output=True, text=True).stdout
+                rust = json.loads(out)
+                record["rust_seconds"].append(rust["seconds"])
+                record["rust_pair_collisions"] = rust["pair_collisions"]
+    python = min(record["python_seconds"])
+    record["python_events_per_second"] = tier.overhead_events / python
+    if record["rust_seconds"]:
+        rust = min(record["rust_seconds"])
+        record["rust_events_per_second"] = tier.overhead_events / rust
+        record["overhead"] = python / rust - 1.0
+        record["same_trajectory"] = record["python_pair_collisions"] == record["rust_pair_collisions"]
+        say(f"python layer: {python:.3f} s from Python, {rust:.3f} s from Rust for {tier.overhead_events} events "
+            f"({record['overhead']:+.2%}), same trajectory: {record['same_trajectory']}")
+    else:
+        say(f"python layer: {python:.3f} s from Python; Rust not run ({record['rust_skipped']})")
+    return record
+
+
+# ----------------------------------------------------------------------------------- machine
+
+def machine() -> dict:
+    model = "unknown"
+    try:
+        with open("/proc/cpuinfo") as cpuinfo:
+            for line in cpuinfo:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(["git", *args], cwd=REPOSITORY, check=True, capture_output=True,
+                                  text=True).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            return ""
+
+    return {
+        "cpu": model,
+        "logical_cpus": os.cpu_count(),
+        "usable_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+        "python": platform.python_version(),
+        "system": platform.platform(),
+        "granular": getattr(gr, "__version__", "unknown"),
+        "commit": git("rev-parse", "HEAD") or "unknown",
+        "uncommitted_changes": bool(git("status", "--porcelain", "--untracked-files=no")),
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+
+
+# ----------------------------------------------------------------------------------- figures
+
+def figures(results: dict, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        written.append(name)
+
+    # Rate against N.
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, scene in zip(axes, ("B1", "B2"), strict=True):
+        rows = [r for r in results["gases"] if r["scene"] == scene]
+        for k, variant in enumerate(dict.fromkeys(r["variant"] for r in rows)):
+            series = sorted((r for r in rows if r["variant"] == variant), key=lambda r: r["n"])
+            n = [r["n"] for r in series]
+            colour = f"C{k}"
+            ax.plot(n, [r["collisions_per_second"] for r in series], "o-", color=colour,
+                    label=f"{variant}: collisions/s")
+            ax.plot(n, [r["events_per_second"] for r in series], "s--", color=colour, alpha=0.6,
+                    label=f"{variant}: events/s")
+        if scene == "B1":
+            for phi, target, colour in ((0.30, 1.0e6, "C0"), (0.45, 1.8e6, "C1")):
+                ax.plot([REFERENCE_N], [target], "*", color=colour, markersize=12,
+                        label=f"target φ={phi:.2f}")
+            for name, rates, marker in (("Smallenburg EDMD", (5.2e5, 9.1e5), "^"),
+                                        ("DynamO", (1.3e5, 1.5e5), "v")):
+                for rate, colour in zip(rates, ("C0", "C1"), strict=True):
+                    ax.plot([REFERENCE_N], [rate], marker, color=colour, mfc="none", markersize=9)
+                ax.plot([], [], marker, color="grey", mfc="none", label=f"{name} (φ=0.30, 0.45)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("N (grains)")
+        ax.set_ylabel("per second of wall time")
+        ax.set_title({"B1": "B1 elastic gas", "B2": "B2 heated gas, e = 0.5"}[scene])
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    save(fig, "rate_vs_n.png")
+
+    curves = results["knobs"]
+
+    def layer_knob(name: str, key: str, label: str, errors: list[tuple[str, str]], title: str,
+                   default: float, bound: bool = False) -> None:
+        rows = curves[key]
+        x = [r["knob"] for r in rows]
+        fig, (speed, error) = plt.subplots(1, 2, figsize=(11, 4.2))
+        for ax in (speed, error):
+            ax.axvline(default, color="grey", lw=0.8, ls=":")
+        speed.text(default, 0.02, " default", transform=speed.get_xaxis_transform(), fontsize=8, color="grey")
+        speed.plot(x, [r["cycles_per_hour"] for r in rows], "o-", color="C0")
+        speed.set_ylabel("drive cycles per hour", color="C0")
+        events = speed.twinx()
+        events.plot(x, [r["events_per_second"] for r in rows], "s--", color="C1", alpha=0.7)
+        events.set_ylabel("events per second", color="C1")
+        for ax in (speed, error):
+            ax.set_xscale("log")
+            ax.set_xlabel(label)
+            ax.grid(True, which="both", alpha=0.3)
+        speed.set_title(f"{title}: speed")
+        for k, (field, legend) in enumerate(errors):
+            y = np.array([abs(r[field]) for r in rows], dtype=float)
+            shown = y > 0
+            if field == "kinetic_deviation":
+                # the statistical error of the deviation, from the per-cycle means of both runs
+                reference = rows[0]
+                spread = np.array([math.hypot(r["kinetic_per_grain_error"],
+                                              reference["kinetic_per_grain_error"] * r["kinetic_per_grain"]
+                                              / reference["kinetic_per_grain"]) / reference["kinetic_per_grain"]
+                                   for r in rows])
+                error.errorbar(np.array(x)[shown], y[shown], yerr=spread[shown], fmt="o-", capsize=3,
+                               color=f"C{k + 2}", label=legend)
+            else:
+                error.plot(np.array(x)[shown], y[shown], "o-", color=f"C{k + 2}", label=legend)
+        if bound:
+            error.plot(x, x, ":", color="grey", label="the tolerance")
+        error.set_yscale("log")
+        error.set_title(f"{title}: error")
+        error.legend(fontsize=8)
+        save(fig, name)
+
+    deviation = "|⟨E_kin⟩ / ⟨E_kin⟩_ref − 1|"
+    layer_knob("knob_contact_time.png", "contact_time", "collapse protection t_c (√(σ/g))",
+               [("protected_fraction", "protected collisions / pair collisions"),
+                ("kinetic_deviation", f"{deviation}, ref. smallest t_c")],
+               "B3, collapse protection", default=results["defaults"]["contact_time"])
+    layer_knob("knob_crossover_velocity.png", "crossover_velocity", "e(v_n) crossover velocity v_c (√(gσ))",
+               [("protected_fraction", "protected collisions / pair collisions"),
+                ("kinetic_deviation", f"{deviation}, ref. smallest v_c")],
+               "B3, restitution crossover", default=results["defaults"]["crossover_velocity"])
+    layer_knob("knob_root_tolerance.png", "root_tolerance", "plate root tolerance (σ)",
+               [("largest_plate_gap", "largest plate gap (σ)"), ("largest_wall_overlap", "largest wall overlap (σ)"),
+                ("kinetic_deviation", f"{deviation}, ref. smallest tolerance")],
+               "B3, plate root tolerance", default=results["defaults"]["root_tolerance"], bound=True)
+
+    fig, (speed, error) = plt.subplots(1, 2, figsize=(11, 4.2))
+    rows = curves["cell_width"]
+    for k, phi in enumerate(dict.fromkeys(r["packing_fraction"] for r in rows)):
+        series = [r for r in rows if r["packing_fraction"] == phi]
+        x = [r["knob"] for r in series]
+        speed.plot(x, [r["collisions_per_second"] for r in series], "o-", color=f"C{k}",
+                   label=f"φ={phi:.2f} collisions/s")
+        speed.plot(x, [r["events_per_second"] for r in series], "s--", color=f"C{k}", alpha=0.6,
+                   label=f"φ={phi:.2f} events/s")
+        error.plot(x, [abs(r["energy_drift"]) or np.nan for r in series], "o-", color=f"C{k}",
+                   label=f"φ={phi:.2f} |energy drift|")
+        error.plot(x, [r["largest_pair_overlap"] or np.nan for r in series], "s--", color=f"C{k}", alpha=0.6,
+                   label=f"φ={phi:.2f} largest pair overlap (σ)")
+    speed.set_ylabel("per second of wall time")
+    speed.set_title(f"B1, N = {REFERENCE_N}: speed against cell width")
+    error.set_yscale("log")
+    error.set_title("error (unchanged by construction)")
+    for ax in (speed, error):
+        ax.set_xlabel("cell width (largest diameters)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    save(fig, "knob_cell_width.png")
+    return written
+
+
+# ----------------------------------------------------------------------------------- the report
+
+def g(x, digits: int = 3) -> str:
+    """A number for a table: significant digits, '—' when there is none."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def table(header: list[str], rows: list[list]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(g(c) if not isinstance(c, str) else c for c in row) + " |" for row in rows]
+    return lines + [""]
+
+
+def find(records: list[dict], scene: str, n: int, phi: float | None = None) -> dict | None:
+    for r in records:
+        if r["scene"] == scene and r["n"] == n and (phi is None or r.get("packing_fraction") == phi):
+            return r
+    return None
+
+
+def verdict(ok: bool | None) -> str:
+    return "—" if ok is None else ("met" if ok else "not met")
+
+
+def targets(results: dict) -> list[list]:
+    gases, layers_ = results["gases"], results["layers"]
+    rows = []
+    for phi, target in ((0.30, 1.0e6), (0.45, 1.8e6)):
+        r = find(gases, "B1", REFERENCE_N, phi)
+        rows.append([f"B1 φ={phi:.2f}, N = {REFERENCE_N}: collisions/s", f"≥ {target:.1e}",
+                     f"{g(r['collisions_per_second'])} (CPU share {r['cpu_share']:.2f})",
+                     verdict(r["collisions_per_second"] >= target)])
+    for scene, phi in (("B1", 0.30), ("B1", 0.45), ("B2", 0.0429), ("B2", 0.214)):
+        small, large = find(gases, scene, 10_000, phi), find(gases, scene, 1_000_000, phi)
+        if small and large:
+            ratio = large["collisions_per_second"] / small["collisions_per_second"]
+            rows.append([f"{scene} φ={phi:g}: collisions/s at N = 10⁶ over N = 10⁴", "≥ 0.80", g(ratio),
+                         verdict(ratio >= 0.8)])
+        else:
+            rows.append([f"{scene} φ={phi:g}: collisions/s at N = 10⁶ over N = 10⁴", "≥ 0.80",
+                         "not measured (needs sizes 1e4 and 1e6)", verdict(None)])
+    for kind, limit in (("smooth", 150), ("rough", 250)):
+        rows_ = [m for m in results["memory"] if m["kind"] == kind]
+        m = max(rows_, key=lambda m: m["n"])
+        rows.append([f"bytes per grain, {kind} ({'B1 φ=0.30' if kind == 'smooth' else 'B4 layer'}), N = {m['n']}",
+                     f"≤ {limit}", f"{m['engine_bytes_per_grain']:.0f}",
+                     verdict(m["engine_bytes_per_grain"] <= limit)])
+    reference = find(gases, "B1", REFERENCE_N, 0.30)
+    for r in layers_:
+        if r["scene"] in ("B3", "B4"):
+            ratio = r["seconds_per_collision"] / reference["seconds_per_collision"]
+            rows.append([f"{r['scene']}: time per pair collision over B1's (φ = 0.30, N = {REFERENCE_N})", "≤ 2",
+                         g(ratio), verdict(ratio <= 2.0)])
+    o = results["overhead"]
+    if "overhead" in o:
+        rows.append([f"Python layer on {o['events']} events of B1", "< 2%", f"{o['overhead']:+.1%}",
+                     verdict(o["overhead"] < 0.02)])
+    else:
+        rows.append([f"Python layer on {o['events']} events of B1", "< 2%",
+                     f"not measured ({o['rust_skipped']})", verdict(None)])
+    return rows
+
+
+def write_report(results: dict, out: Path) -> None:
+    m, tier = results["machine"], results["tier"]
+    lines = [
+        "# Speed against error: the standard scenes",
+        "",
+        f"Tier **{tier['name']}**, {m['date']}, commit `{m['commit'][:12]}`"
+        + (" (with uncommitted changes)" if m["uncommitted_changes"] else "") + ".",
+        f"Machine: {m['cpu']}, {m['usable_cpus']} usable of {m['logical_cpus']} logical CPUs; "
+        f"load average at the start {', '.join(f'{x:.2f}' for x in m['load_average'] or [])} "
+        "(a load above zero means other work shared the cores and the rates are low by that much); "
+        f"Python {m['python']}, {m['system']}. Wall time of the whole report: {results['seconds']:.0f} s.",
+        "",
+        "Every rate is measured after equilibration (gases: "
+        f"{tier['warmup_collisions']} pair collisions per grain; layers: {g(tier['layer_warmup_cycles'])} drive "
+        f"cycles), timed with `time.perf_counter()` around `sim.run(...)` (gases: {tier['gas_events']} events; "
+        f"layers: {g(tier['layer_cycles'])} cycles), through the public Python API. The engine runs one "
+        "trajectory on one core.",
+        "",
+    ]
+    if tier["b4_side"] != 100.0 or tier["b5_length"] != 200.0:
+        side = g(tier["b4_side"])
+        lines += [f"This tier runs B4 on a {side}σ × {side}σ patch of its 100σ × 100σ "
+                  f"plate and B5 in {g(tier['b5_length'])}σ × 12σ of its 200σ × 12σ; the full tier runs both "
+                  "whole.", ""]
+    if tier["name"] == "smoke":
+        lines += ["**Smoke tier: the runs are too short for any of these numbers to mean anything.**", ""]
+
+    lines += ["## Targets", "",
+              "The issue's targets are set for the 2-core reference machine; these are measured on the machine above.",
+              ""]
+    lines += table(["target", "wanted", "measured", ""], targets(results))
+    lines += ["Peers for context (elastic monodisperse, N = 10 976, one core of this machine class): "
+              "Smallenburg's EDMD 5.2e5 collisions/s at φ = 0.30 and 9.1e5 at φ = 0.45; DynamO 1.3e5 and "
+              "1.5e5; DynamO's granular damper 2.3e4 events/s.", ""]
+
+    lines += ["## Standard scenes", "", "Speed:", ""]
+    rows = results["gases"] + results["layers"]
+    main = [r for r in rows if r["scene"] in ("B3", "B4", "B5")
+            or r["n"] in (REFERENCE_N, max(results["sizes"]))]
+    lines += table(["scene", "", "N", "events/s", "pair collisions/s", "µs per collision", "cycles/hour",
+                    "CPU share"],
+                   [[r["scene"], r["variant"], r["n"], r["events_per_second"], r["collisions_per_second"],
+                     r["seconds_per_collision"] * 1e6, r.get("cycles_per_hour"), f"{r['cpu_share']:.2f}"]
+                    for r in main])
+    lines += ["The error each ran at:", ""]
+    lines += table(["scene", "", "N", "energy drift", "\\|Δp\\| per collision", "T − 1", "largest pair overlap",
+                    "largest wall overlap", "largest plate gap", "protected fraction"],
+                   [[r["scene"], r["variant"], r["n"],
+                     r["energy_drift"] if r["scene"] == "B1" else None,
+                     r["momentum_change_per_collision"] if r["scene"] in ("B1", "B2") else None,
+                     (f"{r['temperature'] - 1:+.4f} ± {r['temperature_error']:.4f}" if r["scene"] == "B2" else "—"),
+                     r["largest_pair_overlap"],
+                     r["largest_wall_overlap"] if r["scene"] not in ("B1", "B2") else None,
+                     r["largest_plate_gap"] if r["scene"] not in ("B1", "B2") else None,
+                     r["protected_fraction"] if r["scene"] != "B1" else None] for r in main])
+
+    lines += ["## Rate against N", "", "![rate against N](rate_vs_n.png)", ""]
+    lines += table(["scene", "", "N", "events/s", "pair collisions/s", "µs per collision", "energy drift",
+                    "largest pair overlap", "CPU share"],
+                   [[r["scene"], r["variant"], r["n"], r["events_per_second"], r["collisions_per_second"],
+                     r["seconds_per_collision"] * 1e6, r["energy_drift"] if r["scene"] == "B1" else None,
+                     r["largest_pair_overlap"], f"{r['cpu_share']:.2f}"]
+                    for r in sorted(results["gases"], key=lambda r: (r["scene"], r["variant"], r["n"]))])
+
+    lines += ["## Memory", "",
+              "Resident memory (VmRSS in /proc/self/status), each size in a fresh Python process: *engine* is the "
+              "growth from the built scene to the simulation built and run for two events per grain (every "
+              "structure touched; this includes the engine's own copy of the scene), *scene* the growth from "
+              "before to after building the scene in Python, *peak* the growth of the high-water mark (VmHWM) over "
+              "the resident memory at the start. "
+              "Smooth is B1 at φ = 0.30; rough is B4's layer (Γ = 3, f* = 0.27, 6 deep, grains with angular "
+              "velocities) on a square plate sized for N.", ""]
+    lines += table(["", "N", "engine bytes/grain", "scene bytes/grain", "peak bytes/grain"],
+                   [[mm["kind"], mm["n"], f"{mm['engine_bytes_per_grain']:.0f}", f"{mm['scene_bytes_per_grain']:.0f}",
+                     f"{mm['peak_bytes_per_grain']:.0f}"] for mm in results["memory"]])
+    for kind in ("smooth", "rough"):
+        series = sorted((mm for mm in results["memory"] if mm["kind"] == kind), key=lambda mm: mm["n"])
+        if len(series) >= 2 and series[-1]["n"] >= 2 * series[-2]["n"]:
+            a, b = series[-2], series[-1]
+            slope = (b["engine_bytes_per_grain"] * b["n"] - a["engine_bytes_per_grain"] * a["n"]) / (b["n"] - a["n"])
+            lines += [f"Marginal cost, {kind}, between N = {a['n']} and {b['n']}: {slope:.0f} bytes per added grain.",
+                      ""]
+
+    lines += ["## Speed against error, one knob at a time", ""]
+    curves = results["knobs"]
+    knob_text = {
+        "contact_time": (
+            "### Collapse protection t_c (B3)",
+            "A collision within t_c of either grain's previous one is made elastic and smooth (the TC model), "
+            "and a grain resting on the plate is lifted at ½(g + max|z̈_p|)·t_c. Error: the fraction of pair "
+            "collisions made elastic, and the change of the cycle-averaged kinetic energy per grain against "
+            "the smallest t_c (± the standard error of per-cycle means).",
+            "t_c"),
+        "crossover_velocity": (
+            "### Restitution crossover v_c (B3)",
+            "e(v_n) = max[e0, 1 − (1 − e0)(|v_n|/v_c)^{3/4}] for grain–grain and grain–wall contacts alike: a "
+            "larger v_c makes more slow impacts nearly elastic, which keeps the layer from collapse at less cost "
+            "but moves the model away from a constant e0. Error: as for t_c, against the smallest v_c.",
+            "v_c"),
+        "root_tolerance": (
+            "### Plate root tolerance (B3)",
+            "The gap below which a grain touches the plate: where the first-root solver stops. Error: the "
+            "largest gap left at a plate contact (`largest_plate_gap`, bounded by the tolerance), the largest "
+            "overlap at a wall contact, and the kinetic energy against the smallest tolerance.",
+            "tolerance"),
+    }
+    for key, (heading, text, name) in knob_text.items():
+        lines += [heading, "", text, "", f"![{key}](knob_{key}.png)", ""]
+        lines += table([name, "events/s", "cycles/hour", "events per cycle", "protected fraction",
+                        "resting lifts", "⟨E_kin⟩ per grain", "⟨E_kin⟩ / ref − 1", "largest plate gap",
+                        "largest wall overlap", "CPU share"],
+                       [[f"{r['knob']:g}", r["events_per_second"], r["cycles_per_hour"], r["events"] / r["cycles"],
+                         r["protected_fraction"], r["resting_lifts"],
+                         f"{r['kinetic_per_grain']:.4g} ± {g(r['kinetic_per_grain_error'], 2)}",
+                         r["kinetic_deviation"], r["largest_plate_gap"], r["largest_wall_overlap"],
+                         f"{r['cpu_share']:.2f}"]
+                        for r in curves[key]])
+    lines += ["### Cell width (B1)", "",
+              f"Cells at least this many diameters wide, on B1 at N = {REFERENCE_N}: wider cells cross less often "
+              "and test more pairs. The error is unchanged by construction (the same collisions are found either "
+              "way); the energy drift and the largest overlap are shown to confirm it.", "",
+              "![cell width](knob_cell_width.png)", ""]
+    lines += table(["φ", "cell width", "events/s", "pair collisions/s", "cell crossings per collision",
+                    "energy drift", "largest pair overlap", "CPU share"],
+                   [[f"{r['packing_fraction']:.2f}", f"{r['knob']:g}", r["events_per_second"],
+                     r["collisions_per_second"], r["cell_crossings"] / r["pair_collisions"],
+                     r["energy_drift"], r["largest_pair_overlap"], f"{r['cpu_share']:.2f}"]
+                    for r in curves["cell_width"]])
+
+    o = results["overhead"]
+    lines += ["## The Python layer", "",
+              f"B1 at φ = 0.30, N = {o['n']}: {o['warmup_events']} warm-up events and then {o['events']} timed "
+              "events from the same scene, once by `sim.run(events=...)` in this process and once by the Rust "
+              "example `crates/granular-core/examples/rate.rs` reading the scene's TOML "
+              f"(`Simulation::advance`), in {len(o['python_seconds'])} alternating pairs of runs; the fastest of "
+              "each side is compared.", ""]
+    rows = [["Python", g(min(o["python_seconds"]), 4), g(o["python_events_per_second"])]]
+    if "overhead" in o:
+        rows.append(["Rust", g(min(o["rust_seconds"]), 4), g(o["rust_events_per_second"])])
+        lines += table(["run from", "seconds", "events/s"], rows)
+        lines += [f"The Python layer adds {o['overhead']:+.2%} "
+                  f"(every run: Python {', '.join(f'{s:.3f}' for s in o['python_seconds'])} s; "
+                  f"Rust {', '.join(f'{s:.3f}' for s in o['rust_seconds'])} s). Both sides followed the same "
+                  "trajectory (equal pair collisions in the timed run): "
+                  f"{'yes' if o['same_trajectory'] else 'no'}.", ""]
+    else:
+        lines += table(["run from", "seconds", "events/s"], rows)
+        lines += [f"Rust not run: {o['rust_skipped']}.", ""]
+
+    lines += ["## What the columns mean", "",
+              "- **events/s**: events of every kind (pair, plate and wall collisions, cell crossings, stale "
+              "pair events predicted again, heating kicks) per second of wall time.",
+              "- **pair collisions/s**, **µs per collision**: grain–grain collisions only; the time per "
+              "collision charges every other event to the collisions.",
+              "- **cycles/hour**: drive cycles simulated per hour of wall time.",
+              "- **CPU share**: CPU time of this process over wall time in the timed run; below 1 when other "
+              "work took the core for a while, and the rate is then low by at least that factor (sharing the "
+              "machine also costs cache).",
+              "- **energy drift**: relative change of the kinetic energy over the timed run (B1 is elastic, so "
+              "anything but round-off is an error; for the others it is not a drift and is not shown).",
+              "- **\\|Δp\\| per collision**: \\|P_end − P_start\\| / pair collisions over the timed run, "
+              "P = Σ m v from "
+              "`sim.momentum()` (in m√(gσ)); conserved in the periodic gases (the heating kicks come in opposite "
+              "pairs). \\|ΔL\\| is not shown: in a periodic box angular momentum is not conserved.",
+              "- **T − 1**: mean of T = m⟨v²⟩/3 over ten readings in the timed run, minus the temperature 1 the "
+              "B2 preset's heating is set for (from van Noije–Ernst's a₂ and Enskog's collision frequency), ± "
+              "the standard error of the readings; it measures the kinetic theory the preset uses as much as "
+              "the engine.",
+              "- **largest pair overlap**, **largest wall overlap**: the deepest overlap at any contact since "
+              "t = 0 (warm-up included), in σ (`sim.diagnostics`).",
+              "- **largest plate gap**: the largest gap left at a plate contact, the plate solver's residual, in σ.",
+              "- **protected fraction**: pair collisions made elastic and smooth by collapse protection, over "
+              "pair collisions, in the timed run.",
+              "- **⟨E_kin⟩ per grain**: kinetic energy (translational and rotational) per grain, averaged over "
+              f"{tier['readings_per_cycle']} readings per timed cycle, in m g σ, ± the standard error of the "
+              "per-cycle means; **⟨E_kin⟩ / ref − 1** compares it with the first row of its table (the smallest "
+              "knob value).",
+              ""]
+    (out / "report.md").write_text("\n".join(lines))
+
+
+# ----------------------------------------------------------------------------------- main
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=REPOSITORY / "benchmarks" / "report",
+                        help="folder for report.md, the PNGs and results.json (default benchmarks/report)")
+    parser.add_argument("--quick", action="store_true", help="sizes up to 10⁴ and short runs (a few minutes)")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the shortest runs that exercise every part (seconds; numbers meaningless)")
+    parser.add_argument("--sizes", type=str, default=None,
+                        help="grain numbers of the B1 and B2 series, e.g. 1e3,1e4,1e5,1e6 (default by tier)")
+    parser.add_argument("--skip-rust", action="store_true",
+                        help="do not build and run the Rust example (the Python layer is then not compared)")
+    parser.add_argument("--memory-probe", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+
+    if args.memory_probe:
+        kind, n = args.memory_probe
+        print(json.dumps(memory_probe(kind, int(float(n)))))
+        return 0
+
+    tier = TIERS["smoke" if args.smoke else "quick" if args.quick else "full"]
+    if args.sizes:
+        try:
+            sizes = tuple(sorted({int(float(s)) for s in args.sizes.split(",") if s.strip()}))
+        except ValueError:
+            parser.error(f"--sizes {args.sizes!r}: must be numbers separated by commas, e.g. 1e3,1e4")
+        if not sizes or min(sizes) < 2:
+            parser.error(f"--sizes {args.sizes!r}: each size must be at least 2 grains")
+        tier = replace(tier, sizes=sizes)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+
+    started = time.perf_counter()
+    results = {"tier": asdict(tier), "sizes": list(tier.sizes), "machine": machine()}
+    say(f"granular benchmark report, tier {tier.name}, sizes {list(tier.sizes)}, "
+        f"on {results['machine']['cpu']} ({results['machine']['usable_cpus']} CPUs)")
+    say("-- B1 and B2 against N")
+    results["gases"] = gases(tier, tier.sizes)
+    say("-- vibrated layers B3, B4, B5")
+    results["layers"] = layers(tier)
+    say("-- knobs")
+    results["knobs"] = knobs(tier)
+    base = b3()
+    results["defaults"] = {"contact_time": base.collapse["contact_time"],
+                           "crossover_velocity": base.grain_grain["crossover_velocity"],
+                           "root_tolerance": base.numerics["root_tolerance"],
+                           "cell_width": base.numerics["cell_width"]}
+    say("-- memory per grain")
+    results["memory"] = memory(tier.sizes)
+    say("-- the Python layer")
+    results["overhead"] = python_overhead(tier, args.skip_rust)
+    results["seconds"] = time.perf_counter() - started
+
+    pictures = figures(results, out)
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
+    write_report(results, out)
+    say(f"wrote {out / 'report.md'}, {', '.join(pictures)} and results.json in {results['seconds']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,39 @@
+"""The benchmark report, end to end at its smoke tier (runs too short for timings to mean anything,
+so none are checked)."""
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+REPORT = Path(__file__).resolve().parent.parent / "benchmarks" / "report.py"
+
+
+def test_smoke_report_writes_every_file_and_scene(tmp_path):
+    out = tmp_path / "report"
+    result = subprocess.run([sys.executable, str(REPORT), "--smoke", "--skip-rust", "--out", str(out)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+
+    for name in ("report.md", "results.json", "rate_vs_n.png", "knob_contact_time.png",
+                 "knob_crossover_velocity.png", "knob_root_tolerance.png", "knob_cell_width.png"):
+        assert (out / name).stat().st_size > 0, name
+    for png in out.glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    report = (out / "report.md").read_text()
+    speed = report.split("Speed:", 1)[1].split("The error each ran at:", 1)[0]
+    scenes = set(re.findall(r"^\| (B\d) \|", speed, flags=re.MULTILINE))
+    assert scenes == {"B1", "B2", "B3", "B4", "B5"}
+    for heading in ("## Targets", "## Rate against N", "## Memory", "## The Python layer"):
+        assert heading in report
+
+    results = json.loads((out / "results.json").read_text())
+    assert {r["scene"] for r in results["gases"]} == {"B1", "B2"}
+    assert [r["scene"] for r in results["layers"]] == ["B3", "B4", "B5"]
+    assert set(results["knobs"]) == {"contact_time", "crossover_velocity", "root_tolerance", "cell_width"}
+    assert {m["kind"] for m in results["memory"]} == {"smooth", "rough"}
+    assert results["machine"]["commit"]
+    # every measurement printed its line as it finished
+    assert result.stdout.count("events/s") >= len(results["gases"]) + 3
