@@ -78,7 +78,7 @@ TIERS = {
         crossover_velocities=(0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
         root_tolerances=(1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4),
         cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0),
-        overhead_events=1_000_000, overhead_repeats=5,
+        overhead_events=1_000_000, overhead_repeats=10,
     ),
     "quick": Tier(
         name="quick", sizes=(1_000, 10_000), warmup_collisions=20,
@@ -87,14 +87,14 @@ TIERS = {
         crossover_velocities=(0.1, 0.3, 1.0, 3.0),
         root_tolerances=(1e-12, 1e-9, 1e-6, 1e-4),
         cell_widths=(1.0, 1.5, 2.0, 2.5),
-        overhead_events=1_000_000, overhead_repeats=3, b4_side=40.0, b5_length=100.0,
+        overhead_events=1_000_000, overhead_repeats=5, b4_side=40.0, b5_length=100.0,
     ),
     # A check that every part of the report runs; its numbers mean nothing.
     "smoke": Tier(
         name="smoke", sizes=(1_000,), warmup_collisions=1, warmup_event_cap=20_000,
         gas_events=20_000, layer_warmup_cycles=0, layer_cycles=1 / 32, readings_per_cycle=32,
         contact_times=(1e-5, 1e-4), crossover_velocities=(1.0, 3.0), root_tolerances=(1e-12, 1e-6),
-        cell_widths=(1.0, 2.0), overhead_events=20_000, overhead_repeats=1, b4_side=40.0, b5_length=100.0,
+        cell_widths=(1.0, 2.0), overhead_events=20_000, overhead_repeats=2, b4_side=40.0, b5_length=100.0,
     ),
 }
 
@@ -356,8 +356,9 @@ def rate_example() -> Path:
 
 def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     """B1 at φ = 0.30 and the reference size: the same warm-up and timed events from the same
-    scene, run by ``sim.run(events=...)`` and by the Rust example, alternately; the fastest run
-    of each side is compared."""
+    scene, run by ``sim.run(events=...)`` and by the Rust example, alternately. Each pair of runs
+    gives a ratio (neighbours in time share the machine's load); their mean and its standard
+    error are the overhead, and the fastest run of each side gives a second estimate."""
     scene = b1(REFERENCE_N, 0.30)
     warmup = 40 * REFERENCE_N  # about 25 collisions per grain at this density
     record = {"scene": "B1", "variant": "φ=0.30", "n": scene.n, "warmup_events": warmup,
@@ -392,10 +393,15 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     if record["rust_seconds"]:
         rust = min(record["rust_seconds"])
         record["rust_events_per_second"] = tier.overhead_events / rust
-        record["overhead"] = python / rust - 1.0
+        ratios = np.array(record["python_seconds"]) / np.array(record["rust_seconds"]) - 1.0
+        record["overhead"] = float(np.mean(ratios))
+        record["overhead_error"] = standard_error(ratios)
+        record["overhead_fastest"] = python / rust - 1.0
         record["same_trajectory"] = record["python_pair_collisions"] == record["rust_pair_collisions"]
-        say(f"python layer: {python:.3f} s from Python, {rust:.3f} s from Rust for {tier.overhead_events} events "
-            f"({record['overhead']:+.2%}), same trajectory: {record['same_trajectory']}")
+        say(f"python layer: {record['overhead']:+.2%} ± {record['overhead_error']:.2%} over "
+            f"{len(ratios)} pairs of {tier.overhead_events} events (fastest: {python:.3f} s from Python, "
+            f"{rust:.3f} s from Rust, {record['overhead_fastest']:+.2%}), "
+            f"same trajectory: {record['same_trajectory']}")
     else:
         say(f"python layer: {python:.3f} s from Python; Rust not run ({record['rust_skipped']})")
     return record
@@ -511,8 +517,8 @@ def figures(results: dict, out: Path) -> list[str]:
                                               reference["kinetic_per_grain_error"] * r["kinetic_per_grain"]
                                               / reference["kinetic_per_grain"]) / reference["kinetic_per_grain"]
                                    for r in rows])
-                error.errorbar(np.array(x)[shown], y[shown], yerr=spread[shown], fmt="o-", capsize=3,
-                               color=f"C{k + 2}", label=legend)
+                error.plot(np.array(x)[shown], y[shown], "o-", color=f"C{k + 2}", label=legend)
+                error.plot(x, spread, "--", color=f"C{k + 2}", alpha=0.5, label="its statistical error")
             else:
                 error.plot(np.array(x)[shown], y[shown], "o-", color=f"C{k + 2}", label=legend)
         if bound:
@@ -597,15 +603,15 @@ def targets(results: dict) -> list[list]:
         rows.append([f"B1 φ={phi:.2f}, N = {REFERENCE_N}: collisions/s", f"≥ {target:.1e}",
                      f"{g(r['collisions_per_second'])} (CPU share {r['cpu_share']:.2f})",
                      verdict(r["collisions_per_second"] >= target)])
-    for scene, phi in (("B1", 0.30), ("B1", 0.45), ("B2", 0.0429), ("B2", 0.214)):
+    for scene, phi, name in (("B1", 0.30, "0.30"), ("B1", 0.45, "0.45"), ("B2", 0.0429, "0.0429"),
+                             ("B2", 0.214, "0.214")):
         small, large = find(gases, scene, 10_000, phi), find(gases, scene, 1_000_000, phi)
+        what = f"{scene} φ={name}: collisions/s at N = 10⁶ over N = 10⁴"
         if small and large:
             ratio = large["collisions_per_second"] / small["collisions_per_second"]
-            rows.append([f"{scene} φ={phi:g}: collisions/s at N = 10⁶ over N = 10⁴", "≥ 0.80", g(ratio),
-                         verdict(ratio >= 0.8)])
+            rows.append([what, "≥ 0.80", g(ratio), verdict(ratio >= 0.8)])
         else:
-            rows.append([f"{scene} φ={phi:g}: collisions/s at N = 10⁶ over N = 10⁴", "≥ 0.80",
-                         "not measured (needs sizes 1e4 and 1e6)", verdict(None)])
+            rows.append([what, "≥ 0.80", "not measured (needs sizes 1e4 and 1e6)", verdict(None)])
     for kind, limit in (("smooth", 150), ("rough", 250)):
         rows_ = [m for m in results["memory"] if m["kind"] == kind]
         m = max(rows_, key=lambda m: m["n"])
@@ -620,8 +626,12 @@ def targets(results: dict) -> list[list]:
                          g(ratio), verdict(ratio <= 2.0)])
     o = results["overhead"]
     if "overhead" in o:
-        rows.append([f"Python layer on {o['events']} events of B1", "< 2%", f"{o['overhead']:+.1%}",
-                     verdict(o["overhead"] < 0.02)])
+        # resolved only when two standard errors keep the mean on one side of the target
+        spread = 2.0 * o["overhead_error"] if math.isfinite(o["overhead_error"]) else math.inf
+        ok = True if o["overhead"] + spread < 0.02 else False if o["overhead"] - spread > 0.02 else None
+        rows.append([f"Python layer on {o['events']} events of B1", "< 2%",
+                     f"{o['overhead']:+.1%} ± {o['overhead_error']:.1%}",
+                     verdict(ok) if ok is not None else "not resolved: the noise of this machine is larger"])
     else:
         rows.append([f"Python layer on {o['events']} events of B1", "< 2%",
                      f"not measured ({o['rust_skipped']})", verdict(None)])
@@ -637,7 +647,7 @@ def write_report(results: dict, out: Path) -> None:
         + (" (with uncommitted changes)" if m["uncommitted_changes"] else "") + ".",
         f"Machine: {m['cpu']}, {m['usable_cpus']} usable of {m['logical_cpus']} logical CPUs; "
         f"load average at the start {', '.join(f'{x:.2f}' for x in m['load_average'] or [])} "
-        "(a load above zero means other work shared the cores and the rates are low by that much); "
+        "(other work on the machine lowers the rates: see the CPU share columns); "
         f"Python {m['python']}, {m['system']}. Wall time of the whole report: {results['seconds']:.0f} s.",
         "",
         "Every rate is measured after equilibration (gases: "
@@ -762,14 +772,16 @@ def write_report(results: dict, out: Path) -> None:
               f"B1 at φ = 0.30, N = {o['n']}: {o['warmup_events']} warm-up events and then {o['events']} timed "
               "events from the same scene, once by `sim.run(events=...)` in this process and once by the Rust "
               "example `crates/granular-core/examples/rate.rs` reading the scene's TOML "
-              f"(`Simulation::advance`), in {len(o['python_seconds'])} alternating pairs of runs; the fastest of "
-              "each side is compared.", ""]
+              f"(`Simulation::advance`), in {len(o['python_seconds'])} alternating pairs of runs. Each pair gives "
+              "a ratio of times; the overhead is their mean ± its standard error. The fastest run of each side:",
+              ""]
     rows = [["Python", g(min(o["python_seconds"]), 4), g(o["python_events_per_second"])]]
     if "overhead" in o:
         rows.append(["Rust", g(min(o["rust_seconds"]), 4), g(o["rust_events_per_second"])])
         lines += table(["run from", "seconds", "events/s"], rows)
-        lines += [f"The Python layer adds {o['overhead']:+.2%} "
-                  f"(every run: Python {', '.join(f'{s:.3f}' for s in o['python_seconds'])} s; "
+        lines += [f"The Python layer adds {o['overhead']:+.2%} ± {o['overhead_error']:.2%} "
+                  f"({o['overhead_fastest']:+.2%} between the fastest runs; every run: Python "
+                  f"{', '.join(f'{s:.3f}' for s in o['python_seconds'])} s; "
                   f"Rust {', '.join(f'{s:.3f}' for s in o['rust_seconds'])} s). Both sides followed the same "
                   "trajectory (equal pair collisions in the timed run): "
                   f"{'yes' if o['same_trajectory'] else 'no'}.", ""]
