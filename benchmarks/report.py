@@ -354,11 +354,26 @@ def rate_example() -> Path:
     return Path(metadata["target_directory"]) / "release" / "examples" / "rate"
 
 
+def python_rate(path: str, warmup: int, events: int) -> dict:
+    """What the Rust example does, from Python: reads the scene's TOML, runs ``warmup`` events
+    and then ``events`` events timed by perf_counter around ``sim.run``."""
+    sim = gr.Simulation(gr.Scene.from_toml(Path(path).read_text()))
+    sim.run(events=warmup)
+    before = sim.counters
+    start = time.perf_counter()
+    sim.run(events=events)
+    seconds = time.perf_counter() - start
+    after = sim.counters
+    return {"seconds": seconds, "events": after["events"] - before["events"],
+            "pair_collisions": after["pair_collisions"] - before["pair_collisions"],
+            "events_per_second": (after["events"] - before["events"]) / seconds}
+
+
 def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     """B1 at φ = 0.30 and the reference size: the same warm-up and timed events from the same
-    scene, run by ``sim.run(events=...)`` and by the Rust example, alternately. Each pair of runs
-    gives a ratio (neighbours in time share the machine's load); their mean and its standard
-    error are the overhead, and the fastest run of each side gives a second estimate."""
+    scene text, run by ``sim.run(events=...)`` and by the Rust example, each in a fresh process so
+    that both start alike, alternately. Other work only slows a run, so the fastest run of each
+    side gives the overhead; the mean ratio of the pairs and its standard error show the noise."""
     scene = b1(REFERENCE_N, 0.30)
     warmup = 40 * REFERENCE_N  # about 25 collisions per grain at this density
     record = {"scene": "B1", "variant": "φ=0.30", "n": scene.n, "warmup_events": warmup,
@@ -374,20 +389,16 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "scene.toml"
         path.write_text(scene.to_toml())
+        runs = [("python", [sys.executable, __file__, "--python-rate"])]
+        if binary is not None:
+            runs.append(("rust", [str(binary)]))
         for _ in range(tier.overhead_repeats):
-            sim = gr.Simulation(scene)
-            sim.run(events=warmup)
-            before = sim.counters["pair_collisions"]
-            start = time.perf_counter()
-            sim.run(events=tier.overhead_events)
-            record["python_seconds"].append(time.perf_counter() - start)
-            record["python_pair_collisions"] = sim.counters["pair_collisions"] - before
-            if binary is not None:
-                out = subprocess.run([str(binary), str(path), str(warmup), str(tier.overhead_events)],
+            for side, command in runs:
+                out = subprocess.run([*command, str(path), str(warmup), str(tier.overhead_events)],
                                      check=True, capture_output=True, text=True).stdout
-                rust = json.loads(out)
-                record["rust_seconds"].append(rust["seconds"])
-                record["rust_pair_collisions"] = rust["pair_collisions"]
+                run = json.loads(out.strip().splitlines()[-1])
+                record[f"{side}_seconds"].append(run["seconds"])
+                record[f"{side}_pair_collisions"] = run["pair_collisions"]
     python = min(record["python_seconds"])
     record["python_events_per_second"] = tier.overhead_events / python
     if record["rust_seconds"]:
@@ -398,10 +409,10 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
         record["overhead_error"] = standard_error(ratios)
         record["overhead_fastest"] = python / rust - 1.0
         record["same_trajectory"] = record["python_pair_collisions"] == record["rust_pair_collisions"]
-        say(f"python layer: {record['overhead']:+.2%} ± {record['overhead_error']:.2%} over "
-            f"{len(ratios)} pairs of {tier.overhead_events} events (fastest: {python:.3f} s from Python, "
-            f"{rust:.3f} s from Rust, {record['overhead_fastest']:+.2%}), "
-            f"same trajectory: {record['same_trajectory']}")
+        say(f"python layer: {record['overhead_fastest']:+.2%} between the fastest runs ({python:.3f} s from "
+            f"Python, {rust:.3f} s from Rust, {tier.overhead_events} events), pair mean {record['overhead']:+.2%} "
+            f"± {record['overhead_error']:.2%} over {len(ratios)} pairs, same trajectory: "
+            f"{record['same_trajectory']}")
     else:
         say(f"python layer: {python:.3f} s from Python; Rust not run ({record['rust_skipped']})")
     return record
@@ -626,12 +637,13 @@ def targets(results: dict) -> list[list]:
                          g(ratio), verdict(ratio <= 2.0)])
     o = results["overhead"]
     if "overhead" in o:
-        # resolved only when two standard errors keep the mean on one side of the target
-        spread = 2.0 * o["overhead_error"] if math.isfinite(o["overhead_error"]) else math.inf
-        ok = True if o["overhead"] + spread < 0.02 else False if o["overhead"] - spread > 0.02 else None
+        # Interference only ever slows a run, so the fastest runs judge; the pair mean shows the noise.
+        noisy = not (2.0 * o["overhead_error"] < 0.02)
         rows.append([f"Python layer on {o['events']} events of B1", "< 2%",
-                     f"{o['overhead']:+.1%} ± {o['overhead_error']:.1%}",
-                     verdict(ok) if ok is not None else "not resolved: the noise of this machine is larger"])
+                     f"{o['overhead_fastest']:+.1%} between the fastest runs; pair mean {o['overhead']:+.1%} ± "
+                     f"{o['overhead_error']:.1%}",
+                     verdict(o["overhead_fastest"] < 0.02) + (" (the machine's noise exceeds the margin)"
+                                                               if noisy else "")])
     else:
         rows.append([f"Python layer on {o['events']} events of B1", "< 2%",
                      f"not measured ({o['rust_skipped']})", verdict(None)])
@@ -770,17 +782,19 @@ def write_report(results: dict, out: Path) -> None:
     o = results["overhead"]
     lines += ["## The Python layer", "",
               f"B1 at φ = 0.30, N = {o['n']}: {o['warmup_events']} warm-up events and then {o['events']} timed "
-              "events from the same scene, once by `sim.run(events=...)` in this process and once by the Rust "
-              "example `crates/granular-core/examples/rate.rs` reading the scene's TOML "
-              f"(`Simulation::advance`), in {len(o['python_seconds'])} alternating pairs of runs. Each pair gives "
-              "a ratio of times; the overhead is their mean ± its standard error. The fastest run of each side:",
+              "events from the same scene TOML (`scene.to_toml()`), once by `sim.run(events=...)` and once by "
+              "the Rust example `crates/granular-core/examples/rate.rs` (`Scene::from_toml`, "
+              "`Simulation::advance`), each in a fresh process, in "
+              f"{len(o['python_seconds'])} alternating pairs of runs. Other work on the machine only slows a "
+              "run, so the fastest run of each side is compared; each pair also gives a ratio of times, whose "
+              "mean ± its standard error shows how noisy the machine was. The fastest runs:",
               ""]
     rows = [["Python", g(min(o["python_seconds"]), 4), g(o["python_events_per_second"])]]
     if "overhead" in o:
         rows.append(["Rust", g(min(o["rust_seconds"]), 4), g(o["rust_events_per_second"])])
         lines += table(["run from", "seconds", "events/s"], rows)
-        lines += [f"The Python layer adds {o['overhead']:+.2%} ± {o['overhead_error']:.2%} "
-                  f"({o['overhead_fastest']:+.2%} between the fastest runs; every run: Python "
+        lines += [f"The Python layer adds {o['overhead_fastest']:+.2%} between the fastest runs "
+                  f"(pair mean {o['overhead']:+.2%} ± {o['overhead_error']:.2%}; every run: Python "
                   f"{', '.join(f'{s:.3f}' for s in o['python_seconds'])} s; "
                   f"Rust {', '.join(f'{s:.3f}' for s in o['rust_seconds'])} s). Both sides followed the same "
                   "trajectory (equal pair collisions in the timed run): "
@@ -836,11 +850,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip-rust", action="store_true",
                         help="do not build and run the Rust example (the Python layer is then not compared)")
     parser.add_argument("--memory-probe", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
+    parser.add_argument("--python-rate", nargs=3, metavar=("SCENE", "WARMUP", "EVENTS"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
     if args.memory_probe:
         kind, n = args.memory_probe
         print(json.dumps(memory_probe(kind, int(float(n)))))
+        return 0
+    if args.python_rate:
+        path, warmup, events = args.python_rate
+        print(json.dumps(python_rate(path, int(warmup), int(events))))
         return 0
 
     tier = TIERS["smoke" if args.smoke else "quick" if args.quick else "full"]
