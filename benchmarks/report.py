@@ -650,6 +650,29 @@ def targets(results: dict) -> list[list]:
     return rows
 
 
+def repeatability(results: dict) -> list[str]:
+    """The same scene is measured more than once (B3 at its defaults in each B3 sweep, B1 at
+    N = 10 976 with its default cell width): the spread of those rates is this machine's noise."""
+    defaults, curves = results["defaults"], results["knobs"]
+    b3_runs = [r for r in results["layers"] if r["scene"] == "B3"]
+    b3_runs += [r for key in ("contact_time", "crossover_velocity", "root_tolerance") for r in curves[key]
+                if r["knob"] == defaults[key]]
+    parts = []
+    for label, runs in [("B3", b3_runs)] + [
+            (f"B1 φ={phi:.2f}, N = {REFERENCE_N}",
+             [r for r in results["gases"] + curves["cell_width"] if r["scene"] == "B1" and r["n"] == REFERENCE_N
+              and r.get("packing_fraction") == phi and r.get("knob", defaults["cell_width"]) == defaults["cell_width"]])
+            for phi in (0.30, 0.45)]:
+        rates = [r["events_per_second"] for r in runs]
+        if len(rates) > 1:
+            parts.append(f"{label}: {len(rates)} runs, {min(rates):.3g} to {max(rates):.3g} events/s")
+    if not parts:
+        return []
+    return ["Repeatability: identical runs (same scene, same trajectory) in different sections of this "
+            "report: " + "; ".join(parts) + ". Differences of this size between single measurements are the "
+            "machine's noise, not the engine's.", ""]
+
+
 def write_report(results: dict, out: Path) -> None:
     m, tier = results["machine"], results["tier"]
     lines = [
@@ -677,6 +700,7 @@ def write_report(results: dict, out: Path) -> None:
     if tier["name"] == "smoke":
         lines += ["**Smoke tier: the runs are too short for any of these numbers to mean anything.**", ""]
 
+    lines += repeatability(results)
     lines += ["## Targets", "",
               "The issue's targets are set for the 2-core reference machine; these are measured on the machine above.",
               ""]
