@@ -6,15 +6,16 @@ import granular as gr
 
 
 def test_numerics_defaults_and_round_trip(gas_scene):
-    assert gas_scene.numerics == {"cell_width": 1.0, "root_tolerance": 1e-12}
-    wide = gas_scene.with_numerics(cell_width=2.0, root_tolerance=1e-8)
-    assert wide.numerics == {"cell_width": 2.0, "root_tolerance": 1e-8}
+    assert gas_scene.numerics == {"cell_width": 1.0, "root_tolerance": 1e-12, "sort_interval": 20.0}
+    wide = gas_scene.with_numerics(cell_width=2.0, root_tolerance=1e-8, sort_interval=0)
+    assert wide.numerics == {"cell_width": 2.0, "root_tolerance": 1e-8, "sort_interval": 0.0}
     assert gr.Scene.from_toml(wide.to_toml()).numerics == wide.numerics
     assert gas_scene.numerics["cell_width"] == 1.0, "the original scene is unchanged"
 
 
 @pytest.mark.parametrize("name, value", [("cell_width", 0.5), ("cell_width", float("nan")),
-                                         ("root_tolerance", 0.0), ("root_tolerance", 0.1)])
+                                         ("root_tolerance", 0.0), ("root_tolerance", 0.1),
+                                         ("sort_interval", -1.0)])
 def test_bad_numerics_are_named(gas_scene, name, value):
     with pytest.raises(ValueError, match=name):
         gas_scene.with_numerics(**{name: value})
@@ -30,6 +31,16 @@ def test_wide_cells_cross_less_and_keep_the_gas_elastic(gas_scene):
         assert sim.largest_overlap()[0] < 1e-9
         runs[width] = sim.counters["cell_crossings"]
     assert runs[2.0] < 0.6 * runs[1.0]
+
+
+def test_sorting_in_memory_changes_no_bit_of_the_run(layer_scene):
+    def final(scene):
+        sim = gr.Simulation(scene)
+        sim.run(events=30_000)
+        return sim.snapshot().positions.tobytes(), sim.counters
+
+    assert final(layer_scene.with_numerics(sort_interval=0)) == final(
+        layer_scene.with_numerics(sort_interval=0.5))
 
 
 def test_plate_gap_is_reported_within_the_root_tolerance(layer_scene):

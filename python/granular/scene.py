@@ -557,8 +557,8 @@ class Scene:
             None if resting_lift is None else _flag("resting_lift", resting_lift),
         ))
 
-    def with_numerics(self, cell_width: float | None = None,
-                      root_tolerance: float | None = None) -> "Scene":
+    def with_numerics(self, cell_width: float | None = None, root_tolerance: float | None = None,
+                      sort_interval: float | None = None) -> "Scene":
         """The same scene with the numerical settings that trade speed against error changed
         where given (the benchmark report shows the trade for each).
 
@@ -570,10 +570,14 @@ class Scene:
         root_tolerance : gap in σ below which a grain touches the plate or a shaking lid
             (default 1e-12, up to 1e-3): where the plate solver stops, and so the largest
             plate overlap it may leave.
+        sort_interval : grains are sorted in memory by cell every this many events per grain
+            (default 20; 0 never), which keeps runs of 10⁵ grains and more from waiting on
+            memory. It changes the speed only: the trajectory is the same bit for bit.
         """
         return self._derived(self._native.with_numerics(
             None if cell_width is None else _float("cell_width", cell_width),
             None if root_tolerance is None else _float("root_tolerance", root_tolerance),
+            None if sort_interval is None else _float("sort_interval", sort_interval),
         ))
 
     # ----------------------------------------------------------------------------- text forms
@@ -773,7 +777,8 @@ class Scene:
 
     @property
     def numerics(self) -> dict:
-        """Numerical settings: {cell_width (largest diameters), root_tolerance (σ)}."""
+        """Numerical settings: {cell_width (largest diameters), root_tolerance (σ),
+        sort_interval (events per grain)}."""
         return self._native.numerics
 
     @property

@@ -510,16 +510,18 @@ impl PyScene {
     }
 
     /// The same scene with the numerical settings changed where given.
-    #[pyo3(signature = (cell_width=None, root_tolerance=None))]
+    #[pyo3(signature = (cell_width=None, root_tolerance=None, sort_interval=None))]
     fn with_numerics(
         &self,
         cell_width: Option<f64>,
         root_tolerance: Option<f64>,
+        sort_interval: Option<f64>,
     ) -> PyResult<Self> {
         let mut scene = self.inner.clone();
         let n = &mut scene.numerics;
         n.cell_width = cell_width.unwrap_or(n.cell_width);
         n.root_tolerance = root_tolerance.unwrap_or(n.root_tolerance);
+        n.sort_interval = sort_interval.unwrap_or(n.sort_interval);
         validated(scene)
     }
 
@@ -732,13 +734,14 @@ impl PyScene {
         Ok(d)
     }
 
-    /// Numerical settings as a dict of cell_width and root_tolerance.
+    /// Numerical settings as a dict of cell_width, root_tolerance and sort_interval.
     #[getter]
     fn numerics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let n = &self.inner.numerics;
         let d = PyDict::new(py);
         d.set_item("cell_width", n.cell_width)?;
         d.set_item("root_tolerance", n.root_tolerance)?;
+        d.set_item("sort_interval", n.sort_interval)?;
         Ok(d)
     }
 
