@@ -49,6 +49,9 @@ class Tier:
     sizes: tuple[int, ...]
     #: Pair collisions per grain before a gas is timed (its lattice start forgotten).
     warmup_collisions: int
+    #: The same for the heated gas, whose kicks and e = 0.5 bring it to its steady temperature
+    #: within a few collisions, and which costs some twenty events per collision.
+    heated_warmup_collisions: int
     #: Timed events of each gas measurement.
     gas_events: int
     #: Drive cycles before a layer is timed, and timed cycles.
@@ -72,8 +75,8 @@ class Tier:
 
 TIERS = {
     "full": Tier(
-        name="full", sizes=(1_000, 10_000, 100_000, 1_000_000), warmup_collisions=20,
-        gas_events=2_000_000, layer_warmup_cycles=10, layer_cycles=8, readings_per_cycle=8,
+        name="full", sizes=(1_000, 10_000, 100_000, 1_000_000), warmup_collisions=20, heated_warmup_collisions=10,
+        gas_events=2_000_000, layer_warmup_cycles=6, layer_cycles=6, readings_per_cycle=8,
         contact_times=(1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3),
         crossover_velocities=(0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
         root_tolerances=(1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4),
@@ -81,7 +84,7 @@ TIERS = {
         overhead_events=1_000_000, overhead_repeats=10,
     ),
     "quick": Tier(
-        name="quick", sizes=(1_000, 10_000), warmup_collisions=20,
+        name="quick", sizes=(1_000, 10_000), warmup_collisions=20, heated_warmup_collisions=10,
         gas_events=500_000, layer_warmup_cycles=2, layer_cycles=2, readings_per_cycle=4,
         contact_times=(1e-6, 1e-5, 1e-4, 1e-3),
         crossover_velocities=(0.1, 0.3, 1.0, 3.0),
@@ -91,7 +94,7 @@ TIERS = {
     ),
     # A check that every part of the report runs; its numbers mean nothing.
     "smoke": Tier(
-        name="smoke", sizes=(1_000,), warmup_collisions=1, warmup_event_cap=20_000,
+        name="smoke", sizes=(1_000,), warmup_collisions=1, heated_warmup_collisions=1, warmup_event_cap=20_000,
         gas_events=20_000, layer_warmup_cycles=0, layer_cycles=1 / 32, readings_per_cycle=32,
         contact_times=(1e-5, 1e-4), crossover_velocities=(1.0, 3.0), root_tolerances=(1e-12, 1e-6),
         cell_widths=(1.0, 2.0), overhead_events=20_000, overhead_repeats=2, b4_side=40.0, b5_length=100.0,
@@ -209,8 +212,10 @@ def standard_error(values) -> float:
 
 
 def equilibrate_gas(sim: gr.Simulation, tier: Tier) -> None:
-    """Runs until every grain has had ``tier.warmup_collisions`` pair collisions on average."""
-    target = tier.warmup_collisions * sim.n
+    """Runs until every grain has had ``tier.warmup_collisions`` pair collisions on average
+    (``tier.heated_warmup_collisions`` in a heated gas)."""
+    per_grain = tier.warmup_collisions if sim.scene.heating is None else tier.heated_warmup_collisions
+    target = per_grain * sim.n
     cap = math.inf if tier.warmup_event_cap is None else tier.warmup_event_cap
     while sim.counters["pair_collisions"] < target and sim.counters["events"] < cap:
         sim.run(events=int(min(sim.n, cap - sim.counters["events"])) or 1)
@@ -685,11 +690,11 @@ def write_report(results: dict, out: Path) -> None:
         "(other work on the machine lowers the rates: see the CPU share columns); "
         f"Python {m['python']}, {m['system']}. Wall time of the whole report: {results['seconds']:.0f} s.",
         "",
-        "Every rate is measured after equilibration (gases: "
-        f"{tier['warmup_collisions']} pair collisions per grain; layers: {g(tier['layer_warmup_cycles'])} drive "
-        f"cycles), timed with `time.perf_counter()` around `sim.run(...)` (gases: {tier['gas_events']} events; "
-        f"layers: {g(tier['layer_cycles'])} cycles), through the public Python API. The engine runs one "
-        "trajectory on one core.",
+        f"Every rate is measured after equilibration (B1: {tier['warmup_collisions']} pair collisions per "
+        f"grain; B2: {tier['heated_warmup_collisions']}; layers: {g(tier['layer_warmup_cycles'])} drive cycles), "
+        "timed with `time.perf_counter()` around `sim.run(...)` (gases: "
+        f"{tier['gas_events']} events; layers: {g(tier['layer_cycles'])} cycles), through the public Python API. "
+        "The engine runs one trajectory on one core.",
         "",
     ]
     if tier["b4_side"] != 100.0 or tier["b5_length"] != 200.0:
