@@ -568,8 +568,8 @@ class Scene:
             from 1 (the default) to 100; wider cells cross less often and test more pairs.
             The trajectory is the same physics either way.
         root_tolerance : gap in σ below which a grain touches the plate or a shaking lid
-            (default 1e-12, up to 1e-3): where the plate solver stops, and so the largest
-            plate overlap it may leave.
+            (default 1e-12, up to 1e-3): where the plate solver stops, and so, with what the
+            clock resolves (4·|speed|·ε·t), the largest gap it leaves at a contact.
         sort_interval : grains are sorted in memory by cell every this many events per grain
             (default 20; 0 never), which keeps runs of 10⁵ grains and more from waiting on
             memory. It changes the speed only: the trajectory is the same bit for bit.

@@ -96,7 +96,8 @@ pub struct Diagnostics {
     /// found an instant of equal position).
     pub largest_plate_jump: f64,
     /// Largest gap left between a grain and the plate or a shaking lid when it collided with
-    /// it, in σ: the plate solver's residual, bounded by `numerics.root_tolerance`.
+    /// it, in σ: the plate solver's residual, at most `numerics.root_tolerance` plus what the
+    /// clock resolves at that time (4·|approach speed|·ε·t).
     pub largest_plate_gap: f64,
 }
 

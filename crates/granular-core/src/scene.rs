@@ -208,7 +208,8 @@ pub struct Numerics {
     #[serde(default = "unit_width")]
     pub cell_width: f64,
     /// Gap below which a grain touches the plate or a shaking lid, in σ: where the plate
-    /// solver stops, and so the largest plate overlap it can leave.
+    /// solver stops, and so (with what the clock resolves, 4·|speed|·ε·t) the largest gap
+    /// it leaves at a contact.
     #[serde(default = "default_root_tolerance")]
     pub root_tolerance: f64,
     /// Grains are sorted in memory by cell every this many events per grain (0: never). It
