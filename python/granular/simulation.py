@@ -374,7 +374,7 @@ class Simulation:
         change (0 when every change found an instant of equal position), and largest_plate_gap
         (σ), the largest gap left at a plate or shaking-lid contact, the plate solver's
         residual (at most the scene's ``numerics["root_tolerance"]`` plus what the clock
-        resolves, 4·|approach speed|·ε·t))."""
+        resolves, 4·|approach speed|·ε·t)."""
         return self._native.diagnostics
 
     def kinetic_energy(self) -> tuple[float, float]:
