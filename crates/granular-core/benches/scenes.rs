@@ -10,6 +10,10 @@ use granular_core::presets::{elastic_gas, heated_gas, vibrated_layer, VibratedLa
 use granular_core::Simulation;
 use granular_core::Species;
 
+/// As the Python extension allocates.
+#[global_allocator]
+static ALLOCATOR: granular_core::memory::HugePages = granular_core::memory::HugePages;
+
 const EVENTS: u64 = 200_000;
 
 /// An equilibrated simulation to clone for each measured batch. Under `cargo test --benches`

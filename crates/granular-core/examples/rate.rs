@@ -9,7 +9,12 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
+use granular_core::memory::HugePages;
 use granular_core::{Scene, Simulation};
+
+/// As the Python extension allocates.
+#[global_allocator]
+static ALLOCATOR: HugePages = HugePages;
 
 fn main() -> ExitCode {
     match run() {

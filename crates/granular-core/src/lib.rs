@@ -16,6 +16,7 @@ pub mod cells;
 pub mod collision;
 pub mod engine;
 pub mod error;
+pub mod memory;
 pub mod observables;
 pub mod packing;
 pub mod plate;

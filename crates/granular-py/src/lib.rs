@@ -27,6 +27,10 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
 
+/// Large arrays of large scenes on huge pages (see `granular_core::memory`).
+#[global_allocator]
+static ALLOCATOR: granular_core::memory::HugePages = granular_core::memory::HugePages;
+
 mod checkpoint;
 mod measure;
 mod observables;
