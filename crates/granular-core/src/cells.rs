@@ -183,43 +183,26 @@ impl Grid {
     /// Calls `f(j, shift)` for every grain j in the 27 cells around `cell`; `shift` is the
     /// periodic image offset to add to j's position.
     #[inline]
-    pub fn for_each_neighbour(&self, cell: u32, mut f: impl FnMut(usize, DVec3)) {
-        let k = self.coords(cell);
-        let mut range = [[0usize; 3]; 3];
-        let mut shift = [[0.0f64; 3]; 3];
-        let mut len = [0usize; 3];
-        for a in 0..3 {
-            let axis = &self.axes[a];
-            for d in [-1i64, 0, 1] {
-                let m = k[a] as i64 + d;
-                let (m, s) = if m < 0 {
-                    if !axis.periodic {
-                        continue;
-                    }
-                    (m + axis.count as i64, -axis.length)
-                } else if m >= axis.count as i64 {
-                    if !axis.periodic {
-                        continue;
-                    }
-                    (m - axis.count as i64, axis.length)
-                } else {
-                    (m, 0.0)
-                };
-                // A periodic axis with fewer than three cells would visit a cell twice.
-                if range[a][..len[a]].contains(&(m as usize)) {
-                    continue;
-                }
-                range[a][len[a]] = m as usize;
-                shift[a][len[a]] = s;
-                len[a] += 1;
-            }
-        }
-        for iz in 0..len[2] {
-            for iy in 0..len[1] {
-                for ix in 0..len[0] {
-                    let c = self.cell_at([range[0][ix], range[1][iy], range[2][iz]]);
-                    let s = DVec3::new(shift[0][ix], shift[1][iy], shift[2][iz]);
-                    let mut j = self.head[c as usize];
+    pub fn for_each_neighbour(&self, cell: u32, f: impl FnMut(usize, DVec3)) {
+        self.for_each_neighbour_at(self.coords(cell), f);
+    }
+
+    /// [`Grid::for_each_neighbour`] of the cell with coordinates `k`.
+    #[inline(always)]
+    pub fn for_each_neighbour_at(&self, k: [usize; 3], mut f: impl FnMut(usize, DVec3)) {
+        let nx = self.axes[0].count;
+        let (x, y, z) = (
+            self.around(0, k[0], 1),
+            self.around(1, k[1], nx),
+            self.around(2, k[2], nx * self.axes[1].count),
+        );
+        for iz in 0..z.len {
+            for iy in 0..y.len {
+                let row = z.offset[iz] + y.offset[iy];
+                for ix in 0..x.len {
+                    let c = row + x.offset[ix];
+                    let s = DVec3::new(x.shift[ix], y.shift[iy], z.shift[iz]);
+                    let mut j = self.head[c];
                     while j != NONE {
                         f(j as usize, s);
                         j = self.next[j as usize];
@@ -228,6 +211,59 @@ impl Grid {
             }
         }
     }
+
+    /// The cells next to coordinate `k` along axis `a`, and k's own, in increasing order.
+    #[inline(always)]
+    fn around(&self, a: usize, k: usize, stride: usize) -> Around {
+        let axis = &self.axes[a];
+        if k > 0 && k + 1 < axis.count {
+            // Inside the grid, which is nearly every cell.
+            return Around {
+                offset: [(k - 1) * stride, k * stride, (k + 1) * stride],
+                shift: [0.0; 3],
+                len: 3,
+            };
+        }
+        let mut around = Around {
+            offset: [0; 3],
+            shift: [0.0; 3],
+            len: 0,
+        };
+        let mut seen = [usize::MAX; 3];
+        for d in [-1i64, 0, 1] {
+            let m = k as i64 + d;
+            let (m, s) = if m < 0 {
+                if !axis.periodic {
+                    continue;
+                }
+                (m + axis.count as i64, -axis.length)
+            } else if m >= axis.count as i64 {
+                if !axis.periodic {
+                    continue;
+                }
+                (m - axis.count as i64, axis.length)
+            } else {
+                (m, 0.0)
+            };
+            // A periodic axis with fewer than three cells would visit a cell twice.
+            if seen[..around.len].contains(&(m as usize)) {
+                continue;
+            }
+            seen[around.len] = m as usize;
+            around.offset[around.len] = m as usize * stride;
+            around.shift[around.len] = s;
+            around.len += 1;
+        }
+        around
+    }
+}
+
+/// Up to three cells along one axis: their offsets in the cell array (index × stride) and the
+/// periodic image shift of each.
+struct Around {
+    offset: [usize; 3],
+    shift: [f64; 3],
+    len: usize,
 }
 
 impl Grid {

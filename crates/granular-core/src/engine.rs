@@ -1283,45 +1283,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
-        let mut pair = |j: usize, shift: DVec3| {
-            if j == i {
-                return;
-            }
-            let (pj, vj) = self.state_now(j);
-            let dr = p - (pj + shift);
-            let dv = v - vj;
-            let b = dr.dot(dv);
-            if b >= 0.0 {
-                return;
-            }
-            let contact = r + g.flight[j].radius;
-            let c = dr.length_squared() - contact * contact;
-            // dt ≥ c/(−2b): a pair that cannot beat the best event so far needs no square root.
-            if c > -2.0 * b * (best.time - now) * (1.0 + 1e-12) {
-                return;
-            }
-            let dt = if c <= 0.0 {
-                0.0
-            } else {
-                let a = dv.length_squared();
-                let disc = b * b - a * c;
-                if disc < 0.0 {
-                    return;
-                }
-                c / (-b + disc.sqrt())
-            };
-            let t = now + dt;
-            if t < best.time && t < sim.events[j].time {
-                best = Event {
-                    time: t,
-                    kind: Kind::Pair {
-                        partner: j as u32,
-                        partner_counter: g.counter[j],
-                    },
-                };
-            }
-        };
-        grid.for_each_neighbour(cell, &mut pair);
+        grid.for_each_neighbour_at(k, |j, shift| {
+            self.pair_test(i, p, v, r, j, shift, &mut best);
+        });
         if sim.levels.grids.len() > 1 {
             let (lo, hi) = grid.bounds(cell);
             for (l, other) in sim.levels.grids.iter().enumerate() {
@@ -1330,7 +1294,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     other.for_each_in_region(
                         lo.map(|x| x - reach),
                         hi.map(|x| x + reach),
-                        &mut pair,
+                        |j, shift| {
+                            self.pair_test(i, p, v, r, j, shift, &mut best);
+                        },
                     );
                 }
             }
@@ -1361,6 +1327,62 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
         self.sim.events[i] = best;
         self.sim.queue.schedule(i, best.time);
+    }
+
+    /// Grain i (at p with velocity v and radius r, now) against neighbour j seen at the periodic
+    /// image offset `shift`: keeps their contact in `best` if it comes before `best` and before
+    /// j's own next event. Inlined into the neighbour loops, which call it ~20 times a prediction.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn pair_test(
+        &self,
+        i: usize,
+        p: DVec3,
+        v: DVec3,
+        r: f64,
+        j: usize,
+        shift: DVec3,
+        best: &mut Event,
+    ) {
+        let sim = &*self.sim;
+        let now = sim.now;
+        let g = &sim.grains;
+        if j == i {
+            return;
+        }
+        let (pj, vj) = self.state_now(j);
+        let dr = p - (pj + shift);
+        let dv = v - vj;
+        let b = dr.dot(dv);
+        if b >= 0.0 {
+            return;
+        }
+        let contact = r + g.flight[j].radius;
+        let c = dr.length_squared() - contact * contact;
+        // dt ≥ c/(−2b): a pair that cannot beat the best event so far needs no square root.
+        if c > -2.0 * b * (best.time - now) * (1.0 + 1e-12) {
+            return;
+        }
+        let dt = if c <= 0.0 {
+            0.0
+        } else {
+            let a = dv.length_squared();
+            let disc = b * b - a * c;
+            if disc < 0.0 {
+                return;
+            }
+            c / (-b + disc.sqrt())
+        };
+        let t = now + dt;
+        if t < best.time && t < sim.events[j].time {
+            *best = Event {
+                time: t,
+                kind: Kind::Pair {
+                    partner: j as u32,
+                    partner_counter: g.counter[j],
+                },
+            };
+        }
     }
 
     fn cross(&mut self, i: usize, a: usize, upper: bool) {
