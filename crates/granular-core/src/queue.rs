@@ -1,19 +1,32 @@
-//! The event queue: one entry per grain (its earliest predicted event), kept in an indexed
-//! four-ary heap so that re-scheduling a grain is O(log N). Four children share a cache line
-//! or two and the heap is half as deep as a binary one, which matters once it outgrows the
-//! cache (10⁶ grains). (time, id) orders the entries totally, so any correct heap pops them in
-//! the same order. Ties are broken by the grain's id,
-//! which keeps runs deterministic however the grains are laid out in memory.
+//! The event queue: one entry per grain (its earliest predicted event), ordered by (time, id).
+//!
+//! A calendar queue (Brown 1988, with the near-future heap of Paul 2007): time is cut into
+//! buckets of equal width, each an unordered doubly linked list of the grains whose next event
+//! falls in it. Only the current bucket is kept ordered, in a small binary heap; events beyond
+//! the last bucket wait in an unordered far list until the calendar is rebuilt. Re-scheduling
+//! a grain is O(1) outside the current bucket, where nearly all new events land, instead of
+//! O(log N) through a heap that outgrows the cache. Bucket numbers grow with time, so every
+//! grain in the heap comes before every grain in a list, and the heap's (time, id) order makes
+//! the queue pop in exactly the order of any other correct priority queue: ties go by the
+//! grain's id, which keeps runs deterministic however the grains are laid out in memory, and
+//! the bucket width (chosen from the pending times whenever the calendar is rebuilt) never
+//! changes a trajectory.
 
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+const NONE: u32 = u32::MAX;
+
+/// Events per bucket aimed for near the current time.
+const PER_BUCKET: f64 = 4.0;
+
+/// The current bucket's heap may grow to this before the calendar is rebuilt with finer buckets.
+const HEAP_LIMIT: usize = 64;
+
+#[derive(Debug, Clone, Copy)]
 struct Entry {
     time: f64,
-    /// Where the grain's state is stored.
-    grain: u32,
-    /// The grain's id, which breaks ties (it fills what would be padding).
     id: u32,
+    grain: u32,
 }
 
 impl Entry {
@@ -23,160 +36,367 @@ impl Entry {
     }
 }
 
-const ARITY: usize = 4;
+/// Where a grain's entry is held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Holder {
+    Heap,
+    Bucket(usize),
+    Far,
+}
 
-/// Times are kept inside the heap entries, so a sift compares neighbouring memory only.
+/// A queue of the grains' next events, by where each grain is stored.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(into = "Pending", from = "Pending")]
 pub struct EventQueue {
+    /// Event time of each grain.
+    time: Vec<f64>,
+    /// Id of each grain, which breaks ties.
+    id: Vec<u32>,
+    /// Links of the bucket and far lists; for a grain in the heap, `next` is its heap index.
+    next: Vec<u32>,
+    prev: Vec<u32>,
+    /// First grain of each bucket's list; a power of two of them, used round the calendar.
+    head: Vec<u32>,
+    far: u32,
     heap: Vec<Entry>,
-    slot: Vec<u32>,
+    width: f64,
+    /// Bucket number (time / width, rounded down) of the heap.
+    current: i64,
+    /// First bucket number the far list holds.
+    horizon: i64,
+    /// Heap size that triggers a rebuild.
+    heap_limit: usize,
+}
+
+/// What a queue is, stored: the event time and id of each grain. The calendar is rebuilt from
+/// them, so a stored queue never disagrees with itself.
+#[derive(Serialize, Deserialize)]
+struct Pending {
+    time: Vec<f64>,
+    id: Vec<u32>,
+}
+
+impl From<EventQueue> for Pending {
+    fn from(q: EventQueue) -> Pending {
+        Pending {
+            time: q.time,
+            id: q.id,
+        }
+    }
+}
+
+impl From<Pending> for EventQueue {
+    fn from(p: Pending) -> EventQueue {
+        EventQueue::with_times(p.time, p.id)
+    }
 }
 
 impl EventQueue {
-    /// A queue of `n` grains, all scheduled at +∞.
+    /// A queue of `n` grains with ids 0, 1, …, all scheduled at +∞.
     pub fn new(n: usize) -> EventQueue {
-        EventQueue {
-            heap: (0..n as u32)
-                .map(|grain| Entry {
-                    time: f64::INFINITY,
-                    grain,
-                    id: grain,
-                })
-                .collect(),
-            slot: (0..n as u32).collect(),
-        }
+        EventQueue::with_times(vec![f64::INFINITY; n], (0..n as u32).collect())
+    }
+
+    fn with_times(time: Vec<f64>, id: Vec<u32>) -> EventQueue {
+        let n = time.len();
+        let buckets = (n / 2).max(16).next_power_of_two();
+        let mut q = EventQueue {
+            time,
+            id,
+            next: vec![NONE; n],
+            prev: vec![NONE; n],
+            head: vec![NONE; buckets],
+            far: NONE,
+            heap: Vec::new(),
+            width: 1.0,
+            current: 0,
+            horizon: 0,
+            heap_limit: HEAP_LIMIT,
+        };
+        q.rebuild();
+        q
     }
 
     pub fn len(&self) -> usize {
-        self.heap.len()
+        self.time.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.heap.is_empty()
+        self.time.is_empty()
     }
 
-    /// Bytes held by the heap and its index.
+    /// Bytes held by the calendar.
     pub fn bytes(&self) -> usize {
-        self.heap.len() * std::mem::size_of::<Entry>() + 4 * self.slot.len()
+        self.time.len() * (8 + 4 + 4 + 4)
+            + 4 * self.head.len()
+            + self.heap.capacity() * std::mem::size_of::<Entry>()
     }
 
-    /// The grain with the earliest event, and its time.
+    /// The grain with the earliest event, and its time (+∞ when no grain has an event).
     #[inline]
-    pub fn peek(&self) -> Option<(usize, f64)> {
-        self.heap.first().map(|e| (e.grain as usize, e.time))
+    pub fn peek(&mut self) -> Option<(usize, f64)> {
+        while self.heap.is_empty() {
+            if self.current + 1 < self.horizon {
+                self.current += 1;
+                self.open_current();
+            } else {
+                self.rebuild();
+                if self.heap.is_empty() {
+                    // Nothing is finite: every grain waits at +∞.
+                    return (self.far != NONE).then_some((self.far as usize, f64::INFINITY));
+                }
+            }
+        }
+        let e = self.heap[0];
+        Some((e.grain as usize, e.time))
     }
 
     pub fn time(&self, i: usize) -> f64 {
-        self.heap[self.slot[i] as usize].time
+        self.time[i]
     }
 
     /// Re-schedules grain `i` at time `t`.
     #[inline]
     pub fn schedule(&mut self, i: usize, t: f64) {
-        let k = self.slot[i] as usize;
-        let old = self.heap[k].time;
-        self.heap[k].time = t;
-        if t < old {
-            self.sift_up(k);
-        } else {
-            self.sift_down(k);
+        let old = self.time[i];
+        let from = self.holder(old);
+        let to = self.holder(t);
+        self.time[i] = t;
+        if from == Holder::Heap && to == Holder::Heap {
+            let k = self.next[i] as usize;
+            self.heap[k].time = t;
+            if t < old {
+                self.sift_up(k);
+            } else {
+                self.sift_down(k);
+            }
+            return;
+        }
+        self.detach(i, from);
+        self.attach(i, to);
+        if self.heap.len() > self.heap_limit {
+            self.rebuild();
         }
     }
 
     /// Follows the grains to new storage places: grain `old` is now stored at `new_of_old[old]`.
-    /// The heap keeps its shape, since ties go by id.
     pub fn relabel(&mut self, new_of_old: &[u32]) {
-        let mut slot = vec![0u32; self.slot.len()];
-        for (old, &k) in self.slot.iter().enumerate() {
-            slot[new_of_old[old] as usize] = k;
+        let n = self.time.len();
+        let mut time = vec![0.0; n];
+        let mut id = vec![0; n];
+        for (old, &new) in new_of_old.iter().enumerate() {
+            time[new as usize] = self.time[old];
+            id[new as usize] = self.id[old];
         }
-        for e in &mut self.heap {
-            e.grain = new_of_old[e.grain as usize];
-        }
-        self.slot = slot;
+        self.time = time;
+        self.id = id;
+        self.rebuild();
     }
 
-    /// Subtracts `shift` from every time. Rounding is monotone, so the heap order holds.
+    /// Subtracts `shift` from every time. Rounding is monotone, so the order holds.
     pub fn shift_times(&mut self, shift: f64) {
-        for e in &mut self.heap {
-            e.time -= shift;
+        for t in &mut self.time {
+            *t -= shift;
         }
+        self.rebuild();
     }
 
-    /// Why this queue, as read back from a file, is not a heap over the grains with event
-    /// times `times` and ids `ids` (by storage place), if it is not.
+    /// Why this queue, as read back from a file, does not hold the grains with event times
+    /// `times` and ids `ids` (by storage place), if it does not.
     pub(crate) fn check(&self, times: &[f64], ids: &[u32]) -> Result<(), String> {
         let n = times.len();
-        if self.heap.len() != n || self.slot.len() != n {
+        if self.time.len() != n || self.id.len() != n {
             return Err(format!(
                 "the event queue holds {} entries for {n} grains",
-                self.heap.len()
+                self.time.len()
             ));
         }
-        for (k, e) in self.heap.iter().enumerate() {
-            let i = e.grain as usize;
-            if i >= n
-                || self.slot[i] as usize != k
-                || e.time.to_bits() != times[i].to_bits()
-                || e.id != ids[i]
-            {
+        for i in 0..n {
+            if self.time[i].to_bits() != times[i].to_bits() || self.id[i] != ids[i] {
                 return Err(format!(
-                    "queue entry {k} does not match the events of the grains"
+                    "queue entry {i} does not match the events of the grains"
                 ));
-            }
-            if k > 0 && e.before(&self.heap[(k - 1) / ARITY]) {
-                return Err(format!("queue entry {k} is out of heap order"));
             }
         }
         Ok(())
     }
 
+    #[inline]
+    fn bucket(&self, t: f64) -> i64 {
+        // Rounds towards zero and saturates far beyond any horizon: monotone in t, which is
+        // all the order needs (floor would be a library call on baseline x86-64).
+        (t / self.width) as i64
+    }
+
+    #[inline]
+    fn holder(&self, t: f64) -> Holder {
+        if t == f64::INFINITY {
+            return Holder::Far;
+        }
+        let b = self.bucket(t);
+        if b <= self.current {
+            Holder::Heap
+        } else if b >= self.horizon {
+            Holder::Far
+        } else {
+            Holder::Bucket(b as usize & (self.head.len() - 1))
+        }
+    }
+
+    fn detach(&mut self, i: usize, from: Holder) {
+        match from {
+            Holder::Heap => {
+                let k = self.next[i] as usize;
+                let last = self.heap.pop().expect("a grain in the heap");
+                if k < self.heap.len() {
+                    self.heap[k] = last;
+                    self.next[last.grain as usize] = k as u32;
+                    if k > 0 && last.before(&self.heap[(k - 1) / 2]) {
+                        self.sift_up(k);
+                    } else {
+                        self.sift_down(k);
+                    }
+                }
+            }
+            Holder::Bucket(_) | Holder::Far => {
+                let (p, n) = (self.prev[i], self.next[i]);
+                if p != NONE {
+                    self.next[p as usize] = n;
+                } else if let Holder::Bucket(b) = from {
+                    self.head[b] = n;
+                } else {
+                    self.far = n;
+                }
+                if n != NONE {
+                    self.prev[n as usize] = p;
+                }
+            }
+        }
+    }
+
+    fn attach(&mut self, i: usize, to: Holder) {
+        match to {
+            Holder::Heap => {
+                self.heap.push(Entry {
+                    time: self.time[i],
+                    id: self.id[i],
+                    grain: i as u32,
+                });
+                let k = self.heap.len() - 1;
+                self.next[i] = k as u32;
+                self.sift_up(k);
+            }
+            Holder::Bucket(_) | Holder::Far => {
+                let first = match to {
+                    Holder::Bucket(b) => &mut self.head[b],
+                    _ => &mut self.far,
+                };
+                let h = *first;
+                *first = i as u32;
+                self.next[i] = h;
+                self.prev[i] = NONE;
+                if h != NONE {
+                    self.prev[h as usize] = i as u32;
+                }
+            }
+        }
+    }
+
+    /// Moves the list of the bucket that has just become current into the heap.
+    fn open_current(&mut self) {
+        let b = self.current as usize & (self.head.len() - 1);
+        let mut i = std::mem::replace(&mut self.head[b], NONE);
+        while i != NONE {
+            let n = self.next[i as usize];
+            self.attach(i as usize, Holder::Heap);
+            i = n;
+        }
+    }
+
+    /// Lays the calendar out afresh: a bucket width giving a few events per bucket near the
+    /// earliest event, the heap on the earliest event's bucket, and every grain where its time
+    /// belongs.
+    fn rebuild(&mut self) {
+        let n = self.time.len();
+        let mut finite: Vec<f64> = self
+            .time
+            .iter()
+            .copied()
+            .filter(|t| t.is_finite())
+            .collect();
+        self.head.fill(NONE);
+        self.far = NONE;
+        self.heap.clear();
+        if let Some(&earliest) = finite.iter().min_by(|a, b| a.total_cmp(b)) {
+            // The width that puts PER_BUCKET events in each bucket up to the q-th event.
+            let q = (finite.len() / 16).max(1).min(finite.len() - 1);
+            let reach = if q == 0 {
+                0.0
+            } else {
+                *finite.select_nth_unstable_by(q, |a, b| a.total_cmp(b)).1 - earliest
+            };
+            let floor = earliest.abs().max(1.0) * 1e-12;
+            self.width = if reach > 0.0 {
+                (reach * PER_BUCKET / q as f64).max(floor)
+            } else {
+                floor.max(self.width)
+            };
+            self.current = self.bucket(earliest);
+        }
+        self.horizon = self.current.saturating_add(self.head.len() as i64);
+        for i in 0..n {
+            let to = self.holder(self.time[i]);
+            self.attach(i, to);
+        }
+        // A heap the width cannot split (many equal times) is kept, at most twice as large.
+        self.heap_limit = HEAP_LIMIT.max(2 * self.heap.len());
+    }
+
     fn sift_up(&mut self, mut k: usize) {
         let item = self.heap[k];
         while k > 0 {
-            let parent = (k - 1) / ARITY;
+            let parent = (k - 1) / 2;
             let p = self.heap[parent];
             if !item.before(&p) {
                 break;
             }
             self.heap[k] = p;
-            self.slot[p.grain as usize] = k as u32;
+            self.next[p.grain as usize] = k as u32;
             k = parent;
         }
         self.heap[k] = item;
-        self.slot[item.grain as usize] = k as u32;
+        self.next[item.grain as usize] = k as u32;
     }
 
     fn sift_down(&mut self, mut k: usize) {
         let n = self.heap.len();
         let item = self.heap[k];
         loop {
-            let first = ARITY * k + 1;
-            if first >= n {
+            let mut child = 2 * k + 1;
+            if child >= n {
                 break;
             }
-            let mut child = first;
-            for c in first + 1..(first + ARITY).min(n) {
-                if self.heap[c].before(&self.heap[child]) {
-                    child = c;
-                }
+            if child + 1 < n && self.heap[child + 1].before(&self.heap[child]) {
+                child += 1;
             }
             let c = self.heap[child];
             if !c.before(&item) {
                 break;
             }
             self.heap[k] = c;
-            self.slot[c.grain as usize] = k as u32;
+            self.next[c.grain as usize] = k as u32;
             k = child;
         }
         self.heap[k] = item;
-        self.slot[item.grain as usize] = k as u32;
+        self.next[item.grain as usize] = k as u32;
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::Rng;
+    use std::collections::BTreeSet;
 
     #[test]
     fn pops_in_time_order_with_ties_by_index() {
@@ -205,5 +425,111 @@ mod tests {
         assert_eq!(q.peek(), Some((50, -1.0)));
         q.schedule(50, 1000.0);
         assert_eq!(q.peek().unwrap().1, 0.0);
+    }
+
+    /// The calendar against an ordered set of (time, id) under an event loop's pattern: pop the
+    /// earliest, re-schedule it and a random partner later, now and then re-schedule at +∞,
+    /// at the same instant (ties), far ahead, or relabel and shift every time.
+    #[test]
+    fn pops_exactly_as_an_ordered_set_does() {
+        let n = 500;
+        let mut rng = Rng::new(7);
+        let mut q = EventQueue::new(n);
+        let mut place_of: Vec<usize> = (0..n).collect();
+        let mut time_of = vec![f64::INFINITY; n];
+        let mut set: BTreeSet<(u64, usize)> = BTreeSet::new();
+        let key = |t: f64| {
+            assert!(t >= 0.0);
+            t.to_bits()
+        };
+        let set_time = |set: &mut BTreeSet<(u64, usize)>,
+                        time_of: &mut Vec<f64>,
+                        q: &mut EventQueue,
+                        place_of: &[usize],
+                        id: usize,
+                        t: f64| {
+            if time_of[id].is_finite() {
+                set.remove(&(key(time_of[id]), id));
+            }
+            if t.is_finite() {
+                set.insert((key(t), id));
+            }
+            time_of[id] = t;
+            q.schedule(place_of[id], t);
+        };
+        for id in 0..n {
+            let t = rng.uniform() * 10.0;
+            set_time(&mut set, &mut time_of, &mut q, &place_of, id, t);
+        }
+        let mut now = 0.0;
+        for step in 0..200_000 {
+            let (place, t) = q.peek().unwrap();
+            let id = place_of.iter().position(|&p| p == place).unwrap();
+            match set.first() {
+                Some(&(bits, first)) => {
+                    assert_eq!((t.to_bits(), id), (bits, first), "step {step}");
+                }
+                None => assert!(t.is_infinite()),
+            }
+            if t.is_infinite() {
+                break;
+            }
+            now = t;
+            let u = rng.uniform();
+            let later = if u < 0.02 {
+                f64::INFINITY
+            } else if u < 0.05 {
+                now
+            } else if u < 0.07 {
+                now + 1e3 * rng.uniform()
+            } else {
+                now + -rng.uniform().max(1e-300).ln()
+            };
+            set_time(&mut set, &mut time_of, &mut q, &place_of, id, later);
+            let partner = (rng.uniform() * n as f64) as usize % n;
+            if time_of[partner].is_finite() || u < 0.5 {
+                let t = now + 0.5 * rng.uniform();
+                set_time(&mut set, &mut time_of, &mut q, &place_of, partner, t);
+            }
+            if step % 20_000 == 19_999 {
+                // A new layout in memory.
+                let new_of_old: Vec<u32> = (0..n).map(|p| ((p * 7 + 3) % n) as u32).collect();
+                q.relabel(&new_of_old);
+                for p in place_of.iter_mut() {
+                    *p = new_of_old[*p] as usize;
+                }
+            }
+            if step % 50_000 == 49_999 {
+                let shift = now.floor();
+                q.shift_times(shift);
+                now -= shift;
+                let shifted: Vec<(usize, f64)> =
+                    (0..n).map(|id| (id, time_of[id] - shift)).collect();
+                set.clear();
+                for (id, t) in shifted {
+                    time_of[id] = t;
+                    if t.is_finite() {
+                        set.insert((key(t), id));
+                    }
+                }
+            }
+        }
+        assert!(now > 0.0);
+    }
+
+    #[test]
+    fn a_stored_queue_reads_back_in_the_same_order() {
+        let mut q = EventQueue::new(50);
+        for i in 0..50 {
+            q.schedule(i, ((i * 13) % 17) as f64 * 0.25);
+        }
+        let mut copy: EventQueue =
+            serde_json::from_str(&serde_json::to_string(&q).unwrap()).unwrap();
+        for _ in 0..50 {
+            let (i, t) = q.peek().unwrap();
+            assert_eq!(copy.peek(), Some((i, t)));
+            q.schedule(i, f64::INFINITY);
+            copy.schedule(i, f64::INFINITY);
+        }
     }
 }

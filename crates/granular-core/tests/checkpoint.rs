@@ -366,12 +366,14 @@ fn truncated_corrupted_and_foreign_files_are_refused() {
         assert!(reason.contains("corrupted"), "body byte flipped: {reason}");
     }
 
+    let current = u32::from_le_bytes(good[8..12].try_into().unwrap());
     let mut newer = good.clone();
-    newer[8..12].copy_from_slice(&3u32.to_le_bytes());
+    newer[8..12].copy_from_slice(&(current + 1).to_le_bytes());
     fix_checksum(&mut newer);
     let reason = refusal(&dir, &newer);
     assert!(
-        reason.contains("format version 3") && reason.contains("reads version 2"),
+        reason.contains(&format!("format version {}", current + 1))
+            && reason.contains(&format!("reads version {current}")),
         "{reason}"
     );
 
