@@ -7,6 +7,11 @@ difference, divided by EVENTS, is the cost of an event in the equilibrated run, 
 functions the engine spends it in.
 
     python benchmarks/callgrind_account.py [--events 200000] [--scenes B1,B1-dense,B2,B3]
+                                           [--python-layer 1000000]
+
+``--python-layer EVENTS`` also runs B1 for EVENTS events by ``sim.run(events=...)`` from Python
+and by the Rust example, both after the same warm-up (the same trajectory), and prints what the
+Python layer adds per event.
 
 Needs valgrind (``apt install valgrind``) and cargo; takes a few minutes per scene.
 """
@@ -34,58 +39,147 @@ SCENES = {
     "B3": ("quasi-2d layer, N ≈ 8 900, Γ = 3, f* = 0.3", lambda: gr.Scene.vibrated_layer()),
 }
 
-# (row, pattern of the function whose inclusive count it takes). Inlined code is attributed
-# to the file it comes from, which is how the pair test (a closure in engine.rs called from
-# the cell scan in cells.rs) is told apart from the scan itself.
+# (row, pattern of the function whose inclusive count it takes).
 FUNCTIONS = {
     "predict": r"engine\.rs:granular_core::engine::Engine<_,_>::predict \[",
-    "scan": r"cells\.rs:granular_core::engine::Engine<_,_>::predict$",
-    "pairs": r"function\.rs:core::ops::function::impls::<impl core::ops::function::FnMut<A> for &mut F>::call_mut \[",
-    "queue": r"EventQueue::schedule \[",
+    "schedule": r"EventQueue::schedule \[",
+    "open": r"EventQueue::open_next \[",
     "plate": r"PlateMotion::first_contact \[",
     "sort": r"sort_in_memory \[",
 }
+# Self counts of code inlined into a caller, as (file:function) rows: taking the next event from
+# the queue is inlined into the event loop.
+SELF = {
+    "peek": r"queue\.rs:granular_core::engine::Dyn::run$",
+}
+ENGINE = ROOT / "crates" / "granular-core" / "src" / "engine.rs"
 
 
-def inclusive_counts(profile: Path) -> tuple[int, dict[str, int]]:
+def prediction_lines() -> set[int]:
+    """Lines of engine.rs that predict a grain's events other than pair contacts: the body of
+    `Engine::predict` outside its neighbour loops, and the flight-time helpers it calls. The
+    neighbour loops and the pair test are what is left of the prediction once these, the queue
+    and the plate solver are taken out; library code inlined into them (vector arithmetic,
+    indexing) is counted with them."""
+    lines = ENGINE.read_text().splitlines()
+    chosen: set[int] = set()
+
+    def body(start: int) -> range:
+        indent = len(lines[start]) - len(lines[start].lstrip())
+        end = next(k for k in range(start + 1, len(lines))
+                   if lines[k].startswith(" " * indent + "}") and len(lines[k].strip()) == 1)
+        return range(start + 1, end + 2)
+
+    for k, line in enumerate(lines):
+        if re.match(r"\s*fn predict\(&mut self", line):
+            inside = body(k)
+            pairs = next(j for j in inside if "// Pairs." in lines[j - 1])
+            plate = next(j for j in inside if "// The plate," in lines[j - 1])
+            chosen.update(j for j in inside if not pairs <= j < plate)
+        elif re.match(r"fn (leave_slab|leave_circle|rise_to)\(", line):
+            chosen.update(body(k))
+    return chosen
+
+
+def line_counts(text: str, path: Path) -> dict[int, int]:
+    """Self counts by line of one source file, from `callgrind_annotate --auto=yes`."""
+    counts: dict[int, int] = {}
+    inside, line = False, 0
+    for row in text.splitlines():
+        if row.startswith("-- Auto-annotated source:"):
+            inside = row.split(":", 1)[1].strip() == str(path)
+            continue
+        if not inside:
+            continue
+        m = re.match(r"-- line (\d+) -+", row)
+        if m:
+            line = int(m.group(1))
+            continue
+        m = re.match(r"\s*([\d,]+|\.)\s", row)
+        if m and not row.startswith("--"):
+            if m.group(1) != ".":
+                counts[line] = counts.get(line, 0) + int(m.group(1).replace(",", ""))
+            line += 1
+    return counts
+
+
+def counts_of(profile: Path) -> tuple[int, dict[str, int]]:
     text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(profile)],
                           capture_output=True, text=True, check=True).stdout
     total = int(re.search(r"([\d,]+) \(100\.0%\)\s+PROGRAM TOTALS", text).group(1).replace(",", ""))
-    rows = []
-    for line in text.splitlines():
-        m = re.match(r"\s*([\d,]+) \([\d. ]+%\)\s+(.*)", line)
-        if m:
-            rows.append((int(m.group(1).replace(",", "")), m.group(2)))
-    counts = {key: max((v for v, name in rows if re.search(pattern, name)), default=0)
+
+    def rows(text: str) -> list[tuple[int, str]]:
+        out = []
+        for line in text.splitlines():
+            m = re.match(r"\s*([\d,]+) \([\d. ]+%\)\s+(.*)", line)
+            if m:
+                out.append((int(m.group(1).replace(",", "")), m.group(2)))
+        return out
+
+    inclusive = rows(text)
+    counts = {key: max((v for v, name in inclusive if re.search(pattern, name)), default=0)
               for key, pattern in FUNCTIONS.items()}
+    auto = subprocess.run(["callgrind_annotate", "--auto=yes", "--context=0", "--threshold=100", str(profile)],
+                          capture_output=True, text=True, check=True).stdout
+    own = rows(auto)
+    for key, pattern in SELF.items():
+        counts[key] = sum(v for v, name in own if re.search(pattern, name))
+    by_line = line_counts(auto, ENGINE)
+    counts["rest"] = sum(by_line.get(k, 0) for k in prediction_lines())
     return total, counts
 
 
-def profile(binary: Path, scene_file: Path, warmup: int, events: int, out: Path) -> tuple[int, dict]:
-    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary),
-                    str(scene_file), str(warmup), str(events)],
+def profile(command: list[str], out: Path) -> tuple[int, dict]:
+    subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", *command],
                    check=True, capture_output=True)
-    return inclusive_counts(out)
+    return counts_of(out)
 
 
 def account(binary: Path, scene: gr.Scene, warmup: int, events: int, work: Path) -> list[tuple[str, float]]:
     scene_file = work / "scene.toml"
     scene_file.write_text(scene.to_toml())
-    t0, before = profile(binary, scene_file, warmup, 0, work / "before.out")
-    t1, after = profile(binary, scene_file, warmup, events, work / "after.out")
-    per = {k: (after[k] - before[k]) / events for k in FUNCTIONS}
+    t0, before = profile([str(binary), str(scene_file), str(warmup), "0"], work / "before.out")
+    t1, after = profile([str(binary), str(scene_file), str(warmup), str(events)], work / "after.out")
+    per = {k: (after[k] - before[k]) / events for k in before}
     total = (t1 - t0) / events
+    queue = per["schedule"] + per["open"] + per["peek"]
     return [
         ("total", total),
-        ("pair tests (collision times with neighbours)", per["pairs"]),
-        ("cell scan (visiting the 27 cells and their lists)", per["scan"] - per["pairs"]),
-        ("event queue (re-scheduling grains)", per["queue"]),
+        ("neighbours: the 27-cell walk and the pair tests (inlined together)",
+         per["predict"] - per["schedule"] - per["plate"] - per["rest"]),
+        ("event queue (re-scheduling grains, taking the next event)", queue),
         ("plate solver (first root)", per["plate"]),
-        ("rest of prediction (leaving the cell, walls, lid)",
-         per["predict"] - per["scan"] - per["queue"] - per["plate"]),
-        ("collision operators, crossings, kicks, event loop", total - per["predict"]),
+        ("rest of prediction (leaving the cell, walls, lid)", per["rest"]),
+        ("collision operators, crossings, kicks, event loop",
+         total - per["predict"] - per["open"] - per["peek"] - per["sort"]),
         ("sorting grains in memory", per["sort"]),
     ]
+
+
+PYTHON_RUN = """
+import sys
+import granular as gr
+scene = gr.Scene.from_toml(open(sys.argv[1]).read())
+sim = gr.Simulation(scene)
+sim.run(events=int(sys.argv[2]))
+if int(sys.argv[3]):
+    sim.run(events=int(sys.argv[3]))
+"""
+
+
+def python_layer(binary: Path, scene: gr.Scene, warmup: int, events: int, work: Path) -> tuple[float, float]:
+    """Instructions per event of `events` events after `warmup`, run by `sim.run(events=...)`
+    from Python and by the Rust example; the same scene and the same trajectory, so the
+    difference is what the Python layer adds."""
+    scene_file = work / "scene.toml"
+    scene_file.write_text(scene.to_toml())
+    script = work / "run.py"
+    script.write_text(PYTHON_RUN)
+    rust = [profile([str(binary), str(scene_file), str(warmup), str(n)], work / f"rust{n}.out")[0]
+            for n in (0, events)]
+    python = [profile([sys.executable, str(script), str(scene_file), str(warmup), str(n)],
+                      work / f"python{n}.out")[0] for n in (0, events)]
+    return (rust[1] - rust[0]) / events, (python[1] - python[0]) / events
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,11 +187,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--events", type=int, default=200_000, help="events counted per scene")
     parser.add_argument("--warmup", type=int, default=300_000, help="events run before counting")
     parser.add_argument("--scenes", default=",".join(SCENES), help="comma-separated: " + ", ".join(SCENES))
+    parser.add_argument("--python-layer", type=int, default=0, metavar="EVENTS",
+                        help="also count what the Python layer adds to a run of EVENTS events of B1 (e.g. 1000000)")
     args = parser.parse_args(argv)
     names = [s.strip() for s in args.scenes.split(",") if s.strip()]
     unknown = [s for s in names if s not in SCENES]
     if unknown:
         parser.error(f"--scenes: unknown scene {unknown[0]!r}; choose from {', '.join(SCENES)}")
+    if args.python_layer < 0:
+        parser.error(f"--python-layer must be a number of events, got {args.python_layer}")
     if args.events <= 0 or args.warmup < 0:
         parser.error(f"--events must be positive and --warmup non-negative "
                      f"(got {args.events} and {args.warmup})")
@@ -119,6 +217,12 @@ def main(argv: list[str] | None = None) -> int:
             for row, value in rows[1:]:
                 print(f"| {row} | {value:.0f} | {100 * value / total:.1f}% |")
             print(f"| **total** | **{total:.0f}** | |\n", flush=True)
+        if args.python_layer:
+            rust, python = python_layer(binary, SCENES["B1"][1](), args.warmup, args.python_layer, Path(tmp))
+            print(f"### The Python layer: B1, {args.python_layer} events\n")
+            print("| run by | instructions per event |\n|---|---:|")
+            print(f"| the Rust example `rate` | {rust:.1f} |\n| `sim.run(events=...)` from Python | {python:.1f} |")
+            print(f"\nThe Python layer adds {100 * (python - rust) / rust:+.3f}% of the instructions.\n", flush=True)
     return 0
 
 

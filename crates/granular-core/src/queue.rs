@@ -135,6 +135,18 @@ impl EventQueue {
     /// The grain with the earliest event, and its time (+∞ when no grain has an event).
     #[inline]
     pub fn peek(&mut self) -> Option<(usize, f64)> {
+        if self.heap.is_empty() && !self.open_next() {
+            return (self.far != NONE).then_some((self.far as usize, f64::INFINITY));
+        }
+        let e = self.heap[0];
+        Some((e.grain as usize, e.time))
+    }
+
+    /// Opens the next bucket that holds a grain, rebuilding the calendar when the last one is
+    /// used up; false when no grain has a finite time. Rare (every few events), so kept out of
+    /// line.
+    #[inline(never)]
+    fn open_next(&mut self) -> bool {
         while self.heap.is_empty() {
             if self.current + 1 < self.horizon {
                 self.current += 1;
@@ -142,13 +154,11 @@ impl EventQueue {
             } else {
                 self.rebuild();
                 if self.heap.is_empty() {
-                    // Nothing is finite: every grain waits at +∞.
-                    return (self.far != NONE).then_some((self.far as usize, f64::INFINITY));
+                    return false;
                 }
             }
         }
-        let e = self.heap[0];
-        Some((e.grain as usize, e.time))
+        true
     }
 
     pub fn time(&self, i: usize) -> f64 {
