@@ -52,32 +52,38 @@ FUNCTIONS = {
 SELF = {
     "peek": r"queue\.rs:granular_core::engine::Dyn::run$",
 }
-ENGINE = ROOT / "crates" / "granular-core" / "src" / "engine.rs"
+SOURCE = ROOT / "crates" / "granular-core" / "src"
+ENGINE, CELLS = SOURCE / "engine.rs", SOURCE / "cells.rs"
 
 
-def prediction_lines() -> set[int]:
-    """Lines of engine.rs that predict a grain's events other than pair contacts: the body of
-    `Engine::predict` outside its neighbour loops, and the flight-time helpers it calls. The
-    neighbour loops and the pair test are what is left of the prediction once these, the queue
-    and the plate solver are taken out; library code inlined into them (vector arithmetic,
-    indexing) is counted with them."""
+def body(lines: list[str], start: int) -> range:
+    """Line numbers (from 1) of the function whose signature is at index `start`."""
+    indent = len(lines[start]) - len(lines[start].lstrip())
+    end = next(k for k in range(start + 1, len(lines))
+               if lines[k].startswith(" " * indent + "}") and len(lines[k].strip()) == 1)
+    return range(start + 1, end + 2)
+
+
+def prediction_lines() -> dict[Path, set[int]]:
+    """Lines that predict a grain's events other than pair contacts: the body of
+    `Engine::predict` outside its neighbour loops, the flight-time helpers it calls and the cell
+    geometry it reads (cells.rs). The neighbour loops and the pair test are what is left of the
+    prediction once these, the queue and the plate solver are taken out; library code inlined
+    into the prediction (vector arithmetic, indexing) is counted with them."""
+    chosen: dict[Path, set[int]] = {ENGINE: set(), CELLS: set()}
     lines = ENGINE.read_text().splitlines()
-    chosen: set[int] = set()
-
-    def body(start: int) -> range:
-        indent = len(lines[start]) - len(lines[start].lstrip())
-        end = next(k for k in range(start + 1, len(lines))
-                   if lines[k].startswith(" " * indent + "}") and len(lines[k].strip()) == 1)
-        return range(start + 1, end + 2)
-
     for k, line in enumerate(lines):
         if re.match(r"\s*fn predict\(&mut self", line):
-            inside = body(k)
+            inside = body(lines, k)
             pairs = next(j for j in inside if "// Pairs." in lines[j - 1])
             plate = next(j for j in inside if "// The plate," in lines[j - 1])
-            chosen.update(j for j in inside if not pairs <= j < plate)
+            chosen[ENGINE].update(j for j in inside if not pairs <= j < plate)
         elif re.match(r"fn (leave_slab|leave_circle|rise_to)\(", line):
-            chosen.update(body(k))
+            chosen[ENGINE].update(body(lines, k))
+    lines = CELLS.read_text().splitlines()
+    for k, line in enumerate(lines):
+        if re.match(r"\s*pub fn (lower|upper|coords)\(", line):
+            chosen[CELLS].update(body(lines, k))
     return chosen
 
 
@@ -87,7 +93,8 @@ def line_counts(text: str, path: Path) -> dict[int, int]:
     inside, line = False, 0
     for row in text.splitlines():
         if row.startswith("-- Auto-annotated source:"):
-            inside = row.split(":", 1)[1].strip() == str(path)
+            # callgrind_annotate names files as compiled, relative to the workspace or not.
+            inside = row.split(":", 1)[1].strip().endswith(str(path.relative_to(ROOT)))
             continue
         if not inside:
             continue
@@ -95,7 +102,10 @@ def line_counts(text: str, path: Path) -> dict[int, int]:
         if m:
             line = int(m.group(1))
             continue
-        m = re.match(r"\s*([\d,]+|\.)\s", row)
+        m = re.match(r"\s*([\d,]+|\.)\s+(?:\([\d. ]+%\)\s+)?(=>|<)?", row)
+        if m and m.group(2):
+            # A call's inclusive count, or counts of no line: not a line of the source.
+            continue
         if m and not row.startswith("--"):
             if m.group(1) != ".":
                 counts[line] = counts.get(line, 0) + int(m.group(1).replace(",", ""))
@@ -124,8 +134,10 @@ def counts_of(profile: Path) -> tuple[int, dict[str, int]]:
     own = rows(auto)
     for key, pattern in SELF.items():
         counts[key] = sum(v for v, name in own if re.search(pattern, name))
-    by_line = line_counts(auto, ENGINE)
-    counts["rest"] = sum(by_line.get(k, 0) for k in prediction_lines())
+    counts["rest"] = 0
+    for path, chosen in prediction_lines().items():
+        by_line = line_counts(auto, path)
+        counts["rest"] += sum(by_line.get(k, 0) for k in chosen)
     return total, counts
 
 
