@@ -107,7 +107,7 @@ def test_truncated_and_corrupted_files_are_refused(tmp_path, good):
         assert "corrupted" in refused(tmp_path, bytes(bad))
     newer = bytearray(good)
     newer[8] += 1
-    assert "format version 3" in refused(tmp_path, bytes(newer))
+    assert "format version 4" in refused(tmp_path, bytes(newer))
     assert "not a granular checkpoint" in refused(tmp_path, b"[container]\nsize = [1, 2, 3]\n")
 
 

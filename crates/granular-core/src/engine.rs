@@ -199,8 +199,6 @@ pub struct Grains {
     pub species: Vec<u32>,
     /// Which neighbour grid (size class) the grain lives in.
     pub level: Vec<u8>,
-    pub inv_mass: Vec<f64>,
-    pub inv_inertia: Vec<f64>,
 }
 
 /// Neighbour grids by size class: grains of very different sizes live in grids of their own
@@ -364,6 +362,11 @@ pub struct Simulation {
     size: DVec3,
     periodic: [bool; 3],
     species_count: usize,
+    /// Inverse mass and inverse moment of inertia by species (0 for a species without
+    /// inertia): a few numbers that stay in cache, where per-grain copies would cost 16 bytes
+    /// a grain.
+    inv_mass: Vec<f64>,
+    inv_inertia: Vec<f64>,
     /// Grain–grain materials by species pair (row-major), grain–wall by species.
     materials: Vec<Material>,
     wall_materials: Vec<Material>,
@@ -405,17 +408,6 @@ impl Simulation {
             counter: vec![0; n],
             last_collision: vec![f64::NEG_INFINITY; n],
             level: Vec::new(),
-            inv_mass: (0..n).map(|i| 1.0 / sp(i).mass).collect(),
-            inv_inertia: (0..n)
-                .map(|i| {
-                    let inertia = sp(i).inertia();
-                    if inertia > 0.0 {
-                        1.0 / inertia
-                    } else {
-                        0.0
-                    }
-                })
-                .collect(),
             species,
         };
         let positions: Vec<DVec3> = grains.flight.iter().map(|f| f.position).collect();
@@ -428,6 +420,19 @@ impl Simulation {
             Vertical::Periodic => (None, None),
         };
         let species_count = scene.species.len();
+        let inv_mass = scene.species.iter().map(|s| 1.0 / s.mass).collect();
+        let inv_inertia = scene
+            .species
+            .iter()
+            .map(|s| {
+                let inertia = s.inertia();
+                if inertia > 0.0 {
+                    1.0 / inertia
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let materials = (0..species_count * species_count)
             .map(|k| scene.material((k / species_count) as u32, (k % species_count) as u32))
             .collect();
@@ -488,6 +493,8 @@ impl Simulation {
                 c.z == Vertical::Periodic,
             ],
             species_count,
+            inv_mass,
+            inv_inertia,
             materials,
             wall_materials,
             contact_time: scene.collapse.contact_time,
@@ -545,8 +552,6 @@ impl Simulation {
         gather(&mut g.last_collision, &old_of_new);
         gather(&mut g.species, &old_of_new);
         gather(&mut g.level, &old_of_new);
-        gather(&mut g.inv_mass, &old_of_new);
-        gather(&mut g.inv_inertia, &old_of_new);
         gather(&mut self.events, &old_of_new);
         for e in &mut self.events {
             if let Kind::Pair { partner, .. } = &mut e.kind {
@@ -832,7 +837,19 @@ impl Simulation {
     }
 
     pub fn mass(&self, i: usize) -> f64 {
-        1.0 / self.grains.inv_mass[self.place_of[i] as usize]
+        1.0 / self.inv_mass_at(self.place_of[i] as usize)
+    }
+
+    /// Inverse mass of the grain stored at place k.
+    #[inline]
+    fn inv_mass_at(&self, k: usize) -> f64 {
+        self.inv_mass[self.grains.species[k] as usize]
+    }
+
+    /// Inverse moment of inertia of the grain stored at place k.
+    #[inline]
+    fn inv_inertia_at(&self, k: usize) -> f64 {
+        self.inv_inertia[self.grains.species[k] as usize]
     }
 
     /// Translational and rotational kinetic energy now.
@@ -845,7 +862,7 @@ impl Simulation {
             (0..self.n())
                 .map(|i| {
                     let k = self.place_of[i] as usize;
-                    0.5 * g.angular_velocity[k].length_squared() / g.inv_inertia[k]
+                    0.5 * g.angular_velocity[k].length_squared() / self.inv_inertia_at(k)
                 })
                 .sum()
         } else {
@@ -885,9 +902,7 @@ impl Simulation {
             + size(&g.counter)
             + size(&g.last_collision)
             + size(&g.species)
-            + size(&g.level)
-            + size(&g.inv_mass)
-            + size(&g.inv_inertia);
+            + size(&g.level);
         let cells: usize = self.levels.grids.iter().map(Grid::bytes).sum();
         let total = grains
             + size(&self.events)
@@ -1085,11 +1100,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             let xi = DVec3::new(rng.normal(), rng.normal(), rng.normal()) * kicks.spread;
             self.advance_grain(i);
             self.advance_grain(j);
+            let (inv_mi, inv_mj) = (self.sim.inv_mass_at(i), self.sim.inv_mass_at(j));
             let g = &mut self.sim.grains;
             // Impulse ±ξ√(mᵢmⱼ): for equal masses the seed's opposite kicks of equal speed.
-            let impulse = xi / (g.inv_mass[i] * g.inv_mass[j]).sqrt();
-            g.flight[i].velocity += impulse * g.inv_mass[i];
-            g.flight[j].velocity -= impulse * g.inv_mass[j];
+            let impulse = xi / (inv_mi * inv_mj).sqrt();
+            g.flight[i].velocity += impulse * inv_mi;
+            g.flight[j].velocity -= impulse * inv_mj;
             for k in [i, j] {
                 g.counter[k] = g.counter[k].wrapping_add(1);
             }
@@ -1396,7 +1412,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 
     fn body(&self, i: usize) -> ContactBody {
-        let g = &self.sim.grains;
+        let sim = &*self.sim;
+        let g = &sim.grains;
         ContactBody {
             velocity: g.flight[i].velocity,
             angular_velocity: if ROUGH {
@@ -1404,9 +1421,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             } else {
                 DVec3::ZERO
             },
-            inv_mass: g.inv_mass[i],
+            inv_mass: sim.inv_mass_at(i),
             radius: g.flight[i].radius,
-            inv_inertia: g.inv_inertia[i],
+            inv_inertia: sim.inv_inertia_at(i),
         }
     }
 
@@ -1483,9 +1500,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let material = self.sim.wall_materials[self.sim.grains.species[i] as usize];
         let out = collide::<ROUGH>(normal, &self.body(i), &wall, &material, elastic);
         let sim = &mut *self.sim;
+        let inv_mass = sim.inv_mass_at(i);
+        *sim.boundary_momentum.of(boundary) -= out.dv1 / inv_mass;
         let g = &mut sim.grains;
         g.flight[i].velocity += out.dv1;
-        *sim.boundary_momentum.of(boundary) -= out.dv1 / g.inv_mass[i];
         if ROUGH {
             g.angular_velocity[i] += out.dw1;
         }
@@ -1521,7 +1539,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let separation = sim.grains.flight[i].velocity.z - up;
         if sim.resting_lift && separation < rest {
             sim.boundary_momentum.plate.z -=
-                (up + rest - sim.grains.flight[i].velocity.z) / sim.grains.inv_mass[i];
+                (up + rest - sim.grains.flight[i].velocity.z) / sim.inv_mass_at(i);
             sim.grains.flight[i].velocity.z = up + rest;
             sim.counters.resting_lifts += 1;
             if approach >= 0.0 {

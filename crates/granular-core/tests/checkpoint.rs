@@ -366,14 +366,17 @@ fn truncated_corrupted_and_foreign_files_are_refused() {
         assert!(reason.contains("corrupted"), "body byte flipped: {reason}");
     }
 
-    let mut newer = good.clone();
-    newer[8..12].copy_from_slice(&3u32.to_le_bytes());
-    fix_checksum(&mut newer);
-    let reason = refusal(&dir, &newer);
-    assert!(
-        reason.contains("format version 3") && reason.contains("reads version 2"),
-        "{reason}"
-    );
+    for other in [2u32, 4] {
+        let mut bytes = good.clone();
+        bytes[8..12].copy_from_slice(&other.to_le_bytes());
+        fix_checksum(&mut bytes);
+        let reason = refusal(&dir, &bytes);
+        assert!(
+            reason.contains(&format!("format version {other}"))
+                && reason.contains("reads version 3"),
+            "{reason}"
+        );
+    }
 
     let scene = elastic_gas(20, 0.05, 3).unwrap().to_toml().unwrap();
     assert!(refusal(&dir, scene.as_bytes()).contains("not a granular checkpoint"));

@@ -36,7 +36,7 @@ const MAGIC: [u8; 8] = *b"GRANCKPT";
 
 /// Version of the layout and of the serialised state; a file of another version is refused.
 /// It changes whenever a stored type does.
-const FORMAT_VERSION: u32 = 2;
+const FORMAT_VERSION: u32 = 3;
 
 const HEADER: usize = 44;
 
@@ -108,8 +108,6 @@ impl Simulation {
             ("last collision times", g.last_collision.len(), n),
             ("species", g.species.len(), n),
             ("levels", g.level.len(), n),
-            ("inverse masses", g.inv_mass.len(), n),
-            ("inverse inertias", g.inv_inertia.len(), n),
             ("events", self.events.len(), n),
             ("ids by place", self.id_of.len(), n),
             ("places by id", self.place_of.len(), n),
@@ -123,9 +121,11 @@ impl Simulation {
         if self.scene.species.len() != species
             || self.materials.len() != species * species
             || self.wall_materials.len() != species
+            || self.inv_mass.len() != species
+            || self.inv_inertia.len() != species
             || g.species.iter().any(|&s| s as usize >= species)
         {
-            return Err("species and material tables do not match".into());
+            return Err("species, mass and material tables do not match".into());
         }
         let levels = &self.levels;
         if levels.grids.is_empty()
