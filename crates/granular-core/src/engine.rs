@@ -196,7 +196,9 @@ pub struct Grains {
     pub counter: Vec<u32>,
     /// Time of the grain's previous collision, for collapse protection.
     pub last_collision: Vec<f64>,
-    pub species: Vec<u32>,
+    /// Species index: 16 bits, as a scene holds at most
+    /// [`MAX_SPECIES`](crate::scene::MAX_SPECIES) species.
+    pub species: Vec<u16>,
     /// Which neighbour grid (size class) the grain lives in.
     pub level: Vec<u8>,
 }
@@ -386,7 +388,7 @@ impl Simulation {
         let n = scene.n();
         let rough = scene.is_rough();
         let g = &scene.grains;
-        let species = g.species.clone();
+        let species: Vec<u16> = g.species.iter().map(|&s| s as u16).collect();
         let sp = |i: usize| scene.species[species[i] as usize];
         let grains = Grains {
             flight: (0..n)
@@ -829,7 +831,7 @@ impl Simulation {
     }
 
     pub fn species_of(&self, i: usize) -> u32 {
-        self.grains.species[self.place_of[i] as usize]
+        self.grains.species[self.place_of[i] as usize].into()
     }
 
     pub fn radius(&self, i: usize) -> f64 {
@@ -1472,7 +1474,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 }
             }
         }
-        let (si, sj) = (g.species[i], g.species[j]);
+        let (si, sj) = (u32::from(g.species[i]), u32::from(g.species[j]));
         let material = self.sim.material(si, sj);
         let out = collide::<ROUGH>(normal, &self.body(i), &self.body(j), &material, elastic);
         let sim = &mut *self.sim;

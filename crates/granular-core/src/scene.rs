@@ -42,10 +42,21 @@ impl Species {
     }
 }
 
-/// Checks every species' diameter, mass and inertia factor, naming each as `species[k].…`.
+/// Most species a scene may hold: the engine stores a grain's species index in 16 bits.
+pub const MAX_SPECIES: usize = 1 << 16;
+
+/// Checks the number of species and every species' diameter, mass and inertia factor, naming
+/// each as `species[k].…`.
 pub(crate) fn check_species(species: &[Species]) -> Result<()> {
     if species.is_empty() {
         return Err(Error::invalid("species", "[]", "at least one species"));
+    }
+    if species.len() > MAX_SPECIES {
+        return Err(Error::invalid(
+            "species",
+            format!("{} species", species.len()),
+            format!("at most {MAX_SPECIES} species"),
+        ));
     }
     for (k, s) in species.iter().enumerate() {
         check_positive(&format!("species[{k}].diameter"), s.diameter)?;

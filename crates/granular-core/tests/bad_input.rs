@@ -4,7 +4,8 @@
 mod common;
 
 use granular_core::presets::{elastic_gas, vibrated_layer, VibratedLayer};
-use granular_core::{Error, Scene, Simulation, Vertical};
+use granular_core::scene::MAX_SPECIES;
+use granular_core::{Error, Scene, Simulation, Species, Vertical};
 
 fn assert_names(result: Result<impl std::fmt::Debug, Error>, field: &str, value: &str) {
     let err = result.expect_err("bad input was accepted");
@@ -72,6 +73,11 @@ fn bad_scene_fields_are_named() {
         "-1",
     );
     check(&|s| s.species[0].mass = 0.0, "species[0].mass", "0");
+    check(
+        &|s| s.species = vec![Species::unit(); MAX_SPECIES + 1],
+        "species",
+        "65537 species",
+    );
     check(
         &|s| s.grain_grain.restitution = 1.2,
         "grain_grain.restitution",
@@ -224,7 +230,6 @@ fn bad_mixture_container_drive_schedule_and_heating_fields_are_named() {
     use granular_core::plate::Modulation;
     use granular_core::presets::{gamma_ramp, heated_gas, LayerContainer};
     use granular_core::scene::{Change, PairMaterial, Setting, Shape, WallMaterial};
-    use granular_core::Species;
 
     let glass = Species {
         diameter: 4.0,
