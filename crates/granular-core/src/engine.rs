@@ -278,7 +278,8 @@ struct Kicks {
 /// The order in which grains are kicked: a fresh random permutation each round, so every grain
 /// is kicked exactly once per round and the kicks a grain receives over a round sum to an
 /// exact Gaussian (random picks would give each grain a Poisson number of kicks, whose excess
-/// kurtosis 3/k would leak into the velocity distribution).
+/// kurtosis 3/k would leak into the velocity distribution). Empty in a scene without heating,
+/// which the schedule cannot switch on.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct KickOrder {
     order: Vec<u32>,
@@ -476,7 +477,7 @@ impl Simulation {
             pair_virial: 0.0,
             rng: Rng::new(scene.seed ^ 0x6b69_636b_7365_6564),
             kicks,
-            kick_order: KickOrder::new(n),
+            kick_order: KickOrder::new(if kicks.is_some() { n } else { 0 }),
             next_change: 0,
             change_time: f64::INFINITY,
             gravity: scene.gravity,
@@ -893,7 +894,8 @@ impl Simulation {
     }
 
     /// Memory the evolving state holds per grain, in bytes: grain arrays, events, queue, cell
-    /// lists and id maps (the scene's copy of the initial state not counted).
+    /// lists, id maps and a heated gas's kick order (tables by species, which do not grow with
+    /// N, and the scene's copy of the initial state not counted).
     pub fn bytes_per_grain(&self) -> f64 {
         fn size<T>(v: &[T]) -> usize {
             std::mem::size_of_val(v)

@@ -102,6 +102,7 @@ impl Simulation {
             ));
         }
         let spins = if self.rough { n } else { 0 };
+        let kicked_grains = if self.kicks.is_some() { n } else { 0 };
         for (name, len, expected) in [
             ("angular velocities", g.angular_velocity.len(), spins),
             ("collision counters", g.counter.len(), n),
@@ -111,7 +112,11 @@ impl Simulation {
             ("events", self.events.len(), n),
             ("ids by place", self.id_of.len(), n),
             ("places by id", self.place_of.len(), n),
-            ("grains in the kick order", self.kick_order.order.len(), n),
+            (
+                "grains in the kick order",
+                self.kick_order.order.len(),
+                kicked_grains,
+            ),
         ] {
             if len != expected {
                 return Err(format!("{len} {name} where {expected} are needed"));
@@ -165,7 +170,7 @@ impl Simulation {
                 return Err("the kick order is not an order of the grains".into());
             }
         }
-        if self.kick_order.cursor > n {
+        if self.kick_order.cursor > self.kick_order.order.len() {
             return Err("the kick order is past its end".into());
         }
         if self
