@@ -52,6 +52,7 @@ pub enum Kind {
     },
 }
 
+/// A grain's next event as the engine reads it; it is stored packed in 16 bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub time: f64,
@@ -62,6 +63,78 @@ const NO_EVENT: Event = Event {
     time: f64::INFINITY,
     kind: Kind::Nothing,
 };
+
+/// Values of `PackedEvent::partner` that name a kind other than a pair, above every place.
+const CROSS: u32 = u32::MAX - 5;
+const WALL: u32 = u32::MAX - 4;
+const PLATE: u32 = u32::MAX - 3;
+const LID: u32 = u32::MAX - 2;
+const CYLINDER: u32 = u32::MAX - 1;
+const NOTHING: u32 = u32::MAX;
+
+/// Places are below every kind's tag.
+const _: () = assert!(crate::scene::MAX_GRAINS <= CROSS as usize);
+
+/// An [`Event`] in 16 bytes instead of 24, as one is stored for every grain: `partner` holds
+/// the partner's place in a pair event and a tag above every place otherwise; `word` holds the
+/// partner's collision counter, or twice the axis plus 1 at the high end for a side wall or a
+/// cell crossing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct PackedEvent {
+    time: f64,
+    partner: u32,
+    word: u32,
+}
+
+impl From<Event> for PackedEvent {
+    #[inline]
+    fn from(e: Event) -> PackedEvent {
+        let end = |axis: u8, upper: bool| 2 * axis as u32 + upper as u32;
+        let (partner, word) = match e.kind {
+            Kind::Pair {
+                partner,
+                partner_counter,
+            } => (partner, partner_counter),
+            Kind::Cross { axis, upper } => (CROSS, end(axis, upper)),
+            Kind::Wall { axis, upper } => (WALL, end(axis, upper)),
+            Kind::Plate => (PLATE, 0),
+            Kind::Lid => (LID, 0),
+            Kind::Cylinder => (CYLINDER, 0),
+            Kind::Nothing => (NOTHING, 0),
+        };
+        PackedEvent {
+            time: e.time,
+            partner,
+            word,
+        }
+    }
+}
+
+impl PackedEvent {
+    #[inline]
+    fn kind(&self) -> Kind {
+        let (axis, upper) = ((self.word >> 1) as u8, self.word & 1 == 1);
+        match self.partner {
+            partner if partner < CROSS => Kind::Pair {
+                partner,
+                partner_counter: self.word,
+            },
+            CROSS => Kind::Cross { axis, upper },
+            WALL => Kind::Wall { axis, upper },
+            PLATE => Kind::Plate,
+            LID => Kind::Lid,
+            CYLINDER => Kind::Cylinder,
+            _ => Kind::Nothing,
+        }
+    }
+
+    fn event(&self) -> Event {
+        Event {
+            time: self.time,
+            kind: self.kind(),
+        }
+    }
+}
 
 /// What the run has done so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -323,7 +396,7 @@ pub struct Simulation {
     /// Per-grain state by storage place, which follows position (see `sort_in_memory`); a
     /// grain's id is its index in the scene.
     grains: Grains,
-    events: Vec<Event>,
+    events: Vec<PackedEvent>,
     /// Id of the grain stored at each place, and place of each id.
     id_of: Vec<u32>,
     place_of: Vec<u32>,
@@ -459,7 +532,7 @@ impl Simulation {
         };
         let mut sim = Simulation {
             grains,
-            events: vec![NO_EVENT; n],
+            events: vec![NO_EVENT.into(); n],
             id_of: (0..n as u32).collect(),
             place_of: (0..n as u32).collect(),
             next_sort: sort_every,
@@ -557,8 +630,8 @@ impl Simulation {
         gather(&mut g.level, &old_of_new);
         gather(&mut self.events, &old_of_new);
         for e in &mut self.events {
-            if let Kind::Pair { partner, .. } = &mut e.kind {
-                *partner = new_of_old[*partner as usize];
+            if e.partner < CROSS {
+                e.partner = new_of_old[e.partner as usize];
             }
         }
         gather(&mut self.id_of, &old_of_new);
@@ -1045,8 +1118,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             done += 1;
             self.sim.now = t;
             self.sim.counters.events += 1;
-            let event = self.sim.events[i];
-            match event.kind {
+            match self.sim.events[i].kind() {
                 Kind::Pair {
                     partner,
                     partner_counter,
@@ -1379,7 +1451,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
         }
 
-        self.sim.events[i] = best;
+        self.sim.events[i] = best.into();
         self.sim.queue.schedule(i, best.time);
     }
 
@@ -1822,4 +1894,37 @@ fn default_kick_interval(scene: &Scene) -> f64 {
         * contact
         * (std::f64::consts::PI * temperature / m).sqrt();
     0.1 / rate
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_kind_of_event_packs_into_16_bytes_and_back() {
+        assert_eq!(std::mem::size_of::<PackedEvent>(), 16);
+        let last_place = crate::scene::MAX_GRAINS as u32 - 1;
+        let mut kinds = vec![
+            Kind::Nothing,
+            Kind::Plate,
+            Kind::Lid,
+            Kind::Cylinder,
+            Kind::Pair {
+                partner: 0,
+                partner_counter: u32::MAX,
+            },
+            Kind::Pair {
+                partner: last_place,
+                partner_counter: 7,
+            },
+        ];
+        for upper in [false, true] {
+            kinds.extend((0..2).map(|axis| Kind::Wall { axis, upper }));
+            kinds.extend((0..3).map(|axis| Kind::Cross { axis, upper }));
+        }
+        for kind in kinds {
+            let event = Event { time: 2.5, kind };
+            assert_eq!(PackedEvent::from(event).event(), event);
+        }
+    }
 }

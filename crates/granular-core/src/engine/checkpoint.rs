@@ -29,7 +29,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Kind, Simulation};
+use super::{Kind, PackedEvent, Simulation};
 use crate::error::{Error, Result};
 
 const MAGIC: [u8; 8] = *b"GRANCKPT";
@@ -142,16 +142,19 @@ impl Simulation {
         for (l, grid) in levels.grids.iter().enumerate() {
             grid.check(n, |i| g.level[i] as usize == l)?;
         }
-        for (i, e) in self.events.iter().enumerate() {
-            let fits = match e.kind {
-                Kind::Nothing => e.time == f64::INFINITY,
-                Kind::Pair { partner, .. } => partner as usize != i && (partner as usize) < n,
-                Kind::Plate => self.plate.is_some(),
-                Kind::Lid => self.lid.is_some() && (self.plate.is_some() || !self.lid_shakes),
-                Kind::Wall { axis, .. } => axis < 2,
-                Kind::Cylinder => self.cylinder.is_some(),
-                Kind::Cross { axis, .. } => axis < 3,
-            };
+        for (i, packed) in self.events.iter().enumerate() {
+            let e = packed.event();
+            // A tag or word that no event packs to is as wrong as an event that does not fit.
+            let fits = PackedEvent::from(e) == *packed
+                && match e.kind {
+                    Kind::Nothing => e.time == f64::INFINITY,
+                    Kind::Pair { partner, .. } => partner as usize != i && (partner as usize) < n,
+                    Kind::Plate => self.plate.is_some(),
+                    Kind::Lid => self.lid.is_some() && (self.plate.is_some() || !self.lid_shakes),
+                    Kind::Wall { axis, .. } => axis < 2,
+                    Kind::Cylinder => self.cylinder.is_some(),
+                    Kind::Cross { axis, .. } => axis < 3,
+                };
             if !fits || e.time.is_nan() {
                 return Err(format!("grain {i}'s next event does not fit the scene"));
             }
