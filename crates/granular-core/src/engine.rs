@@ -267,13 +267,26 @@ pub struct Grains {
     pub angular_velocity: Vec<DVec3>,
     /// Bumped whenever the grain's velocity changes; invalidates partners' predictions.
     pub counter: Vec<u32>,
-    /// Time of the grain's previous collision, for collapse protection.
+    /// Time of the grain's previous collision, for collapse protection (empty in a run
+    /// without it: t_c and the model stay as the scene set them).
     pub last_collision: Vec<f64>,
     /// Species index: 16 bits, as a scene holds at most
     /// [`MAX_SPECIES`](crate::scene::MAX_SPECIES) species.
     pub species: Vec<u16>,
     /// Which neighbour grid (size class) the grain lives in.
     pub level: Vec<u8>,
+}
+
+impl Grains {
+    /// The grain at place k has changed velocity in a collision now: predictions of partners
+    /// with it are stale, and collapse protection dates its last collision.
+    #[inline]
+    fn collided(&mut self, k: usize, now: f64) {
+        self.counter[k] = self.counter[k].wrapping_add(1);
+        if let Some(t) = self.last_collision.get_mut(k) {
+            *t = now;
+        }
+    }
 }
 
 /// Neighbour grids by size class: grains of very different sizes live in grids of their own
@@ -482,7 +495,7 @@ impl Simulation {
                 Vec::new()
             },
             counter: vec![0; n],
-            last_collision: vec![f64::NEG_INFINITY; n],
+            last_collision: Vec::new(),
             level: Vec::new(),
             species,
         };
@@ -581,10 +594,19 @@ impl Simulation {
             root_tolerance: scene.numerics.root_tolerance,
             scene,
         };
+        if sim.protects() {
+            sim.grains.last_collision = vec![f64::NEG_INFINITY; n];
+        }
         sim.update_rest_speed();
         sim.plan_next_change();
         sim.dispatch(|s| s.predict_all());
         Ok(sim)
+    }
+
+    /// Whether collapse protection acts in this run: the t_c model with t_c > 0.
+    #[inline]
+    fn protects(&self) -> bool {
+        self.tc_model && self.contact_time > 0.0
     }
 
     /// A grain resting on the plate leaves it at this speed, so its next contact comes no
@@ -966,9 +988,10 @@ impl Simulation {
         crate::cells::largest_overlap(&self.scene, &positions, &radii)
     }
 
-    /// Memory the evolving state holds per grain, in bytes: grain arrays, events, queue, cell
-    /// lists, id maps and a heated gas's kick order (tables by species, which do not grow with
-    /// N, and the scene's copy of the initial state not counted).
+    /// Memory the evolving state holds per grain, in bytes: grain arrays (angular velocities
+    /// only in a rough scene, previous collision times only with collapse protection), events,
+    /// queue, cell lists, id maps and a heated gas's kick order. Tables by species, which do
+    /// not grow with N, and the scene's copy of the initial state are not counted.
     pub fn bytes_per_grain(&self) -> f64 {
         fn size<T>(v: &[T]) -> usize {
             std::mem::size_of_val(v)
@@ -1484,7 +1507,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &*self.sim;
         let tc = sim.contact_time;
         let recent = |k: usize| sim.now - sim.grains.last_collision[k] < tc;
-        sim.tc_model && tc > 0.0 && (recent(i) || j.is_some_and(recent))
+        sim.protects() && (recent(i) || j.is_some_and(recent))
     }
 
     fn body(&self, i: usize) -> ContactBody {
@@ -1560,10 +1583,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             g.angular_velocity[i] += out.dw1;
             g.angular_velocity[j] += out.dw2;
         }
-        for k in [i, j] {
-            g.counter[k] = g.counter[k].wrapping_add(1);
-            g.last_collision[k] = sim.now;
-        }
+        g.collided(i, sim.now);
+        g.collided(j, sim.now);
         sim.counters.pair_collisions += 1;
         sim.counters.protected_collisions += elastic as u64;
     }
@@ -1583,8 +1604,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if ROUGH {
             g.angular_velocity[i] += out.dw1;
         }
-        g.counter[i] = g.counter[i].wrapping_add(1);
-        g.last_collision[i] = sim.now;
+        g.collided(i, sim.now);
         sim.counters.protected_collisions += elastic as u64;
     }
 
@@ -1619,9 +1639,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             sim.grains.flight[i].velocity.z = up + rest;
             sim.counters.resting_lifts += 1;
             if approach >= 0.0 {
-                let g = &mut sim.grains;
-                g.counter[i] = g.counter[i].wrapping_add(1);
-                g.last_collision[i] = sim.now;
+                sim.grains.collided(i, sim.now);
             }
         }
         sim.counters.plate_collisions += 1;

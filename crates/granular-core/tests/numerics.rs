@@ -4,7 +4,8 @@
 mod common;
 
 use granular_core::presets::elastic_gas;
-use granular_core::{Scene, Simulation};
+use granular_core::scene::Heating;
+use granular_core::{Collapse, Material, Scene, Simulation};
 
 fn pairs(scene: Scene, until: f64) -> (Vec<(f64, u32, u32)>, u64) {
     let mut sim = Simulation::new(scene).unwrap();
@@ -69,4 +70,48 @@ fn root_tolerance_bounds_the_gap_left_at_plate_contacts() {
         gaps.push(d.largest_plate_gap);
     }
     assert!(gaps[2] > 100.0 * gaps[0].max(1e-15), "gaps {gaps:?}");
+}
+
+/// A smooth gas without heating or collapse protection keeps no angular velocities, previous
+/// collision times or kick order per grain, and fits 150 bytes a grain; rotation, protection
+/// and heating each add their own array.
+#[test]
+fn each_grain_holds_only_what_the_scene_needs() {
+    let gas = elastic_gas(4000, 0.3, 1).unwrap();
+    let bytes = |change: &dyn Fn(&mut Scene)| {
+        let mut scene = gas.clone();
+        change(&mut scene);
+        Simulation::new(scene).unwrap().bytes_per_grain()
+    };
+    let smooth = bytes(&|_| {});
+    assert!(smooth <= 150.0, "{smooth} bytes per grain");
+    for (what, change, added) in [
+        (
+            "rotation",
+            &(|s: &mut Scene| s.grain_grain = Material::seed_default()) as &dyn Fn(&mut Scene),
+            24.0,
+        ),
+        (
+            "collapse protection",
+            &|s: &mut Scene| s.collapse = Collapse::with_contact_time(1e-5),
+            8.0,
+        ),
+        (
+            "heating",
+            &|s: &mut Scene| {
+                s.heating = Some(Heating {
+                    strength: 1.0,
+                    kick_interval: None,
+                    pairs: 1,
+                })
+            },
+            4.0,
+        ),
+    ] {
+        let more = bytes(change) - smooth;
+        assert!(
+            (more - added).abs() < 1e-9,
+            "{what} adds {more} bytes per grain"
+        );
+    }
 }

@@ -103,10 +103,11 @@ impl Simulation {
         }
         let spins = if self.rough { n } else { 0 };
         let kicked_grains = if self.kicks.is_some() { n } else { 0 };
+        let dated = if self.protects() { n } else { 0 };
         for (name, len, expected) in [
             ("angular velocities", g.angular_velocity.len(), spins),
             ("collision counters", g.counter.len(), n),
-            ("last collision times", g.last_collision.len(), n),
+            ("last collision times", g.last_collision.len(), dated),
             ("species", g.species.len(), n),
             ("levels", g.level.len(), n),
             ("events", self.events.len(), n),
