@@ -52,6 +52,7 @@ pub enum Kind {
     },
 }
 
+/// A grain's next event as the engine reads it; it is stored packed in 16 bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub time: f64,
@@ -62,6 +63,78 @@ const NO_EVENT: Event = Event {
     time: f64::INFINITY,
     kind: Kind::Nothing,
 };
+
+/// Values of `PackedEvent::partner` that name a kind other than a pair, above every place.
+const CROSS: u32 = u32::MAX - 5;
+const WALL: u32 = u32::MAX - 4;
+const PLATE: u32 = u32::MAX - 3;
+const LID: u32 = u32::MAX - 2;
+const CYLINDER: u32 = u32::MAX - 1;
+const NOTHING: u32 = u32::MAX;
+
+/// Places are below every kind's tag.
+const _: () = assert!(crate::scene::MAX_GRAINS <= CROSS as usize);
+
+/// An [`Event`] in 16 bytes instead of 24, as one is stored for every grain: `partner` holds
+/// the partner's place in a pair event and a tag above every place otherwise; `word` holds the
+/// partner's collision counter, or twice the axis plus 1 at the high end for a side wall or a
+/// cell crossing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct PackedEvent {
+    time: f64,
+    partner: u32,
+    word: u32,
+}
+
+impl From<Event> for PackedEvent {
+    #[inline]
+    fn from(e: Event) -> PackedEvent {
+        let end = |axis: u8, upper: bool| 2 * axis as u32 + upper as u32;
+        let (partner, word) = match e.kind {
+            Kind::Pair {
+                partner,
+                partner_counter,
+            } => (partner, partner_counter),
+            Kind::Cross { axis, upper } => (CROSS, end(axis, upper)),
+            Kind::Wall { axis, upper } => (WALL, end(axis, upper)),
+            Kind::Plate => (PLATE, 0),
+            Kind::Lid => (LID, 0),
+            Kind::Cylinder => (CYLINDER, 0),
+            Kind::Nothing => (NOTHING, 0),
+        };
+        PackedEvent {
+            time: e.time,
+            partner,
+            word,
+        }
+    }
+}
+
+impl PackedEvent {
+    #[inline]
+    fn kind(&self) -> Kind {
+        let (axis, upper) = ((self.word >> 1) as u8, self.word & 1 == 1);
+        match self.partner {
+            partner if partner < CROSS => Kind::Pair {
+                partner,
+                partner_counter: self.word,
+            },
+            CROSS => Kind::Cross { axis, upper },
+            WALL => Kind::Wall { axis, upper },
+            PLATE => Kind::Plate,
+            LID => Kind::Lid,
+            CYLINDER => Kind::Cylinder,
+            _ => Kind::Nothing,
+        }
+    }
+
+    fn event(&self) -> Event {
+        Event {
+            time: self.time,
+            kind: self.kind(),
+        }
+    }
+}
 
 /// What the run has done so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -194,13 +267,26 @@ pub struct Grains {
     pub angular_velocity: Vec<DVec3>,
     /// Bumped whenever the grain's velocity changes; invalidates partners' predictions.
     pub counter: Vec<u32>,
-    /// Time of the grain's previous collision, for collapse protection.
+    /// Time of the grain's previous collision, for collapse protection (empty in a run
+    /// without it: t_c and the model stay as the scene set them).
     pub last_collision: Vec<f64>,
-    pub species: Vec<u32>,
+    /// Species index: 16 bits, as a scene holds at most
+    /// [`MAX_SPECIES`](crate::scene::MAX_SPECIES) species.
+    pub species: Vec<u16>,
     /// Which neighbour grid (size class) the grain lives in.
     pub level: Vec<u8>,
-    pub inv_mass: Vec<f64>,
-    pub inv_inertia: Vec<f64>,
+}
+
+impl Grains {
+    /// The grain at place k has changed velocity in a collision now: predictions of partners
+    /// with it are stale, and collapse protection dates its last collision.
+    #[inline]
+    fn collided(&mut self, k: usize, now: f64) {
+        self.counter[k] = self.counter[k].wrapping_add(1);
+        if let Some(t) = self.last_collision.get_mut(k) {
+            *t = now;
+        }
+    }
 }
 
 /// Neighbour grids by size class: grains of very different sizes live in grids of their own
@@ -278,7 +364,8 @@ struct Kicks {
 /// The order in which grains are kicked: a fresh random permutation each round, so every grain
 /// is kicked exactly once per round and the kicks a grain receives over a round sum to an
 /// exact Gaussian (random picks would give each grain a Poisson number of kicks, whose excess
-/// kurtosis 3/k would leak into the velocity distribution).
+/// kurtosis 3/k would leak into the velocity distribution). Empty in a scene without heating,
+/// which the schedule cannot switch on.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct KickOrder {
     order: Vec<u32>,
@@ -322,7 +409,7 @@ pub struct Simulation {
     /// Per-grain state by storage place, which follows position (see `sort_in_memory`); a
     /// grain's id is its index in the scene.
     grains: Grains,
-    events: Vec<Event>,
+    events: Vec<PackedEvent>,
     /// Id of the grain stored at each place, and place of each id.
     id_of: Vec<u32>,
     place_of: Vec<u32>,
@@ -364,6 +451,11 @@ pub struct Simulation {
     size: DVec3,
     periodic: [bool; 3],
     species_count: usize,
+    /// Inverse mass and inverse moment of inertia by species (0 for a species without
+    /// inertia): a few numbers that stay in cache, where per-grain copies would cost 16 bytes
+    /// a grain.
+    inv_mass: Vec<f64>,
+    inv_inertia: Vec<f64>,
     /// Grain–grain materials by species pair (row-major), grain–wall by species.
     materials: Vec<Material>,
     wall_materials: Vec<Material>,
@@ -383,7 +475,7 @@ impl Simulation {
         let n = scene.n();
         let rough = scene.is_rough();
         let g = &scene.grains;
-        let species = g.species.clone();
+        let species: Vec<u16> = g.species.iter().map(|&s| s as u16).collect();
         let sp = |i: usize| scene.species[species[i] as usize];
         let grains = Grains {
             flight: (0..n)
@@ -403,19 +495,8 @@ impl Simulation {
                 Vec::new()
             },
             counter: vec![0; n],
-            last_collision: vec![f64::NEG_INFINITY; n],
+            last_collision: Vec::new(),
             level: Vec::new(),
-            inv_mass: (0..n).map(|i| 1.0 / sp(i).mass).collect(),
-            inv_inertia: (0..n)
-                .map(|i| {
-                    let inertia = sp(i).inertia();
-                    if inertia > 0.0 {
-                        1.0 / inertia
-                    } else {
-                        0.0
-                    }
-                })
-                .collect(),
             species,
         };
         let positions: Vec<DVec3> = grains.flight.iter().map(|f| f.position).collect();
@@ -428,6 +509,19 @@ impl Simulation {
             Vertical::Periodic => (None, None),
         };
         let species_count = scene.species.len();
+        let inv_mass = scene.species.iter().map(|s| 1.0 / s.mass).collect();
+        let inv_inertia = scene
+            .species
+            .iter()
+            .map(|s| {
+                let inertia = s.inertia();
+                if inertia > 0.0 {
+                    1.0 / inertia
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let materials = (0..species_count * species_count)
             .map(|k| scene.material((k / species_count) as u32, (k % species_count) as u32))
             .collect();
@@ -451,7 +545,7 @@ impl Simulation {
         };
         let mut sim = Simulation {
             grains,
-            events: vec![NO_EVENT; n],
+            events: vec![NO_EVENT.into(); n],
             id_of: (0..n as u32).collect(),
             place_of: (0..n as u32).collect(),
             next_sort: sort_every,
@@ -469,7 +563,7 @@ impl Simulation {
             pair_virial: 0.0,
             rng: Rng::new(scene.seed ^ 0x6b69_636b_7365_6564),
             kicks,
-            kick_order: KickOrder::new(n),
+            kick_order: KickOrder::new(if kicks.is_some() { n } else { 0 }),
             next_change: 0,
             change_time: f64::INFINITY,
             gravity: scene.gravity,
@@ -488,6 +582,8 @@ impl Simulation {
                 c.z == Vertical::Periodic,
             ],
             species_count,
+            inv_mass,
+            inv_inertia,
             materials,
             wall_materials,
             contact_time: scene.collapse.contact_time,
@@ -498,10 +594,19 @@ impl Simulation {
             root_tolerance: scene.numerics.root_tolerance,
             scene,
         };
+        if sim.protects() {
+            sim.grains.last_collision = vec![f64::NEG_INFINITY; n];
+        }
         sim.update_rest_speed();
         sim.plan_next_change();
         sim.dispatch(|s| s.predict_all());
         Ok(sim)
+    }
+
+    /// Whether collapse protection acts in this run: the t_c model with t_c > 0.
+    #[inline]
+    fn protects(&self) -> bool {
+        self.tc_model && self.contact_time > 0.0
     }
 
     /// A grain resting on the plate leaves it at this speed, so its next contact comes no
@@ -545,12 +650,10 @@ impl Simulation {
         gather(&mut g.last_collision, &old_of_new);
         gather(&mut g.species, &old_of_new);
         gather(&mut g.level, &old_of_new);
-        gather(&mut g.inv_mass, &old_of_new);
-        gather(&mut g.inv_inertia, &old_of_new);
         gather(&mut self.events, &old_of_new);
         for e in &mut self.events {
-            if let Kind::Pair { partner, .. } = &mut e.kind {
-                *partner = new_of_old[*partner as usize];
+            if e.partner < CROSS {
+                e.partner = new_of_old[e.partner as usize];
             }
         }
         gather(&mut self.id_of, &old_of_new);
@@ -824,7 +927,7 @@ impl Simulation {
     }
 
     pub fn species_of(&self, i: usize) -> u32 {
-        self.grains.species[self.place_of[i] as usize]
+        self.grains.species[self.place_of[i] as usize].into()
     }
 
     pub fn radius(&self, i: usize) -> f64 {
@@ -832,7 +935,19 @@ impl Simulation {
     }
 
     pub fn mass(&self, i: usize) -> f64 {
-        1.0 / self.grains.inv_mass[self.place_of[i] as usize]
+        1.0 / self.inv_mass_at(self.place_of[i] as usize)
+    }
+
+    /// Inverse mass of the grain stored at place k.
+    #[inline]
+    fn inv_mass_at(&self, k: usize) -> f64 {
+        self.inv_mass[self.grains.species[k] as usize]
+    }
+
+    /// Inverse moment of inertia of the grain stored at place k.
+    #[inline]
+    fn inv_inertia_at(&self, k: usize) -> f64 {
+        self.inv_inertia[self.grains.species[k] as usize]
     }
 
     /// Translational and rotational kinetic energy now.
@@ -845,7 +960,7 @@ impl Simulation {
             (0..self.n())
                 .map(|i| {
                     let k = self.place_of[i] as usize;
-                    0.5 * g.angular_velocity[k].length_squared() / g.inv_inertia[k]
+                    0.5 * g.angular_velocity[k].length_squared() / self.inv_inertia_at(k)
                 })
                 .sum()
         } else {
@@ -873,8 +988,10 @@ impl Simulation {
         crate::cells::largest_overlap(&self.scene, &positions, &radii)
     }
 
-    /// Memory the evolving state holds per grain, in bytes: grain arrays, events, queue, cell
-    /// lists and id maps (the scene's copy of the initial state not counted).
+    /// Memory the evolving state holds per grain, in bytes: grain arrays (angular velocities
+    /// only in a rough scene, previous collision times only with collapse protection), events,
+    /// queue, cell lists, id maps and a heated gas's kick order. Tables by species, which do
+    /// not grow with N, and the scene's copy of the initial state are not counted.
     pub fn bytes_per_grain(&self) -> f64 {
         fn size<T>(v: &[T]) -> usize {
             std::mem::size_of_val(v)
@@ -885,9 +1002,7 @@ impl Simulation {
             + size(&g.counter)
             + size(&g.last_collision)
             + size(&g.species)
-            + size(&g.level)
-            + size(&g.inv_mass)
-            + size(&g.inv_inertia);
+            + size(&g.level);
         let cells: usize = self.levels.grids.iter().map(Grid::bytes).sum();
         let total = grains
             + size(&self.events)
@@ -1026,8 +1141,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             done += 1;
             self.sim.now = t;
             self.sim.counters.events += 1;
-            let event = self.sim.events[i];
-            match event.kind {
+            match self.sim.events[i].kind() {
                 Kind::Pair {
                     partner,
                     partner_counter,
@@ -1085,11 +1199,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             let xi = DVec3::new(rng.normal(), rng.normal(), rng.normal()) * kicks.spread;
             self.advance_grain(i);
             self.advance_grain(j);
+            let (inv_mi, inv_mj) = (self.sim.inv_mass_at(i), self.sim.inv_mass_at(j));
             let g = &mut self.sim.grains;
             // Impulse ±ξ√(mᵢmⱼ): for equal masses the seed's opposite kicks of equal speed.
-            let impulse = xi / (g.inv_mass[i] * g.inv_mass[j]).sqrt();
-            g.flight[i].velocity += impulse * g.inv_mass[i];
-            g.flight[j].velocity -= impulse * g.inv_mass[j];
+            let impulse = xi / (inv_mi * inv_mj).sqrt();
+            g.flight[i].velocity += impulse * inv_mi;
+            g.flight[j].velocity -= impulse * inv_mj;
             for k in [i, j] {
                 g.counter[k] = g.counter[k].wrapping_add(1);
             }
@@ -1325,7 +1440,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
         }
 
-        self.sim.events[i] = best;
+        self.sim.events[i] = best.into();
         self.sim.queue.schedule(i, best.time);
     }
 
@@ -1414,11 +1529,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &*self.sim;
         let tc = sim.contact_time;
         let recent = |k: usize| sim.now - sim.grains.last_collision[k] < tc;
-        sim.tc_model && tc > 0.0 && (recent(i) || j.is_some_and(recent))
+        sim.protects() && (recent(i) || j.is_some_and(recent))
     }
 
     fn body(&self, i: usize) -> ContactBody {
-        let g = &self.sim.grains;
+        let sim = &*self.sim;
+        let g = &sim.grains;
         ContactBody {
             velocity: g.flight[i].velocity,
             angular_velocity: if ROUGH {
@@ -1426,9 +1542,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             } else {
                 DVec3::ZERO
             },
-            inv_mass: g.inv_mass[i],
+            inv_mass: sim.inv_mass_at(i),
             radius: g.flight[i].radius,
-            inv_inertia: g.inv_inertia[i],
+            inv_inertia: sim.inv_inertia_at(i),
         }
     }
 
@@ -1477,7 +1593,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 }
             }
         }
-        let (si, sj) = (g.species[i], g.species[j]);
+        let (si, sj) = (u32::from(g.species[i]), u32::from(g.species[j]));
         let material = self.sim.material(si, sj);
         let out = collide::<ROUGH>(normal, &self.body(i), &self.body(j), &material, elastic);
         let sim = &mut *self.sim;
@@ -1489,10 +1605,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             g.angular_velocity[i] += out.dw1;
             g.angular_velocity[j] += out.dw2;
         }
-        for k in [i, j] {
-            g.counter[k] = g.counter[k].wrapping_add(1);
-            g.last_collision[k] = sim.now;
-        }
+        g.collided(i, sim.now);
+        g.collided(j, sim.now);
         sim.counters.pair_collisions += 1;
         sim.counters.protected_collisions += elastic as u64;
     }
@@ -1505,14 +1619,14 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let material = self.sim.wall_materials[self.sim.grains.species[i] as usize];
         let out = collide::<ROUGH>(normal, &self.body(i), &wall, &material, elastic);
         let sim = &mut *self.sim;
+        let inv_mass = sim.inv_mass_at(i);
+        *sim.boundary_momentum.of(boundary) -= out.dv1 / inv_mass;
         let g = &mut sim.grains;
         g.flight[i].velocity += out.dv1;
-        *sim.boundary_momentum.of(boundary) -= out.dv1 / g.inv_mass[i];
         if ROUGH {
             g.angular_velocity[i] += out.dw1;
         }
-        g.counter[i] = g.counter[i].wrapping_add(1);
-        g.last_collision[i] = sim.now;
+        g.collided(i, sim.now);
         sim.counters.protected_collisions += elastic as u64;
     }
 
@@ -1543,13 +1657,11 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let separation = sim.grains.flight[i].velocity.z - up;
         if sim.resting_lift && separation < rest {
             sim.boundary_momentum.plate.z -=
-                (up + rest - sim.grains.flight[i].velocity.z) / sim.grains.inv_mass[i];
+                (up + rest - sim.grains.flight[i].velocity.z) / sim.inv_mass_at(i);
             sim.grains.flight[i].velocity.z = up + rest;
             sim.counters.resting_lifts += 1;
             if approach >= 0.0 {
-                let g = &mut sim.grains;
-                g.counter[i] = g.counter[i].wrapping_add(1);
-                g.last_collision[i] = sim.now;
+                sim.grains.collided(i, sim.now);
             }
         }
         sim.counters.plate_collisions += 1;
@@ -1822,4 +1934,37 @@ fn default_kick_interval(scene: &Scene) -> f64 {
         * contact
         * (std::f64::consts::PI * temperature / m).sqrt();
     0.1 / rate
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_kind_of_event_packs_into_16_bytes_and_back() {
+        assert_eq!(std::mem::size_of::<PackedEvent>(), 16);
+        let last_place = crate::scene::MAX_GRAINS as u32 - 1;
+        let mut kinds = vec![
+            Kind::Nothing,
+            Kind::Plate,
+            Kind::Lid,
+            Kind::Cylinder,
+            Kind::Pair {
+                partner: 0,
+                partner_counter: u32::MAX,
+            },
+            Kind::Pair {
+                partner: last_place,
+                partner_counter: 7,
+            },
+        ];
+        for upper in [false, true] {
+            kinds.extend((0..2).map(|axis| Kind::Wall { axis, upper }));
+            kinds.extend((0..3).map(|axis| Kind::Cross { axis, upper }));
+        }
+        for kind in kinds {
+            let event = Event { time: 2.5, kind };
+            assert_eq!(PackedEvent::from(event).event(), event);
+        }
+    }
 }

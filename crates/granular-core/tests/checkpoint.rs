@@ -367,15 +367,17 @@ fn truncated_corrupted_and_foreign_files_are_refused() {
     }
 
     let current = u32::from_le_bytes(good[8..12].try_into().unwrap());
-    let mut newer = good.clone();
-    newer[8..12].copy_from_slice(&(current + 1).to_le_bytes());
-    fix_checksum(&mut newer);
-    let reason = refusal(&dir, &newer);
-    assert!(
-        reason.contains(&format!("format version {}", current + 1))
-            && reason.contains(&format!("reads version {current}")),
-        "{reason}"
-    );
+    for other in [current - 1, current + 1] {
+        let mut bytes = good.clone();
+        bytes[8..12].copy_from_slice(&other.to_le_bytes());
+        fix_checksum(&mut bytes);
+        let reason = refusal(&dir, &bytes);
+        assert!(
+            reason.contains(&format!("format version {other}"))
+                && reason.contains(&format!("reads version {current}")),
+            "{reason}"
+        );
+    }
 
     let scene = elastic_gas(20, 0.05, 3).unwrap().to_toml().unwrap();
     assert!(refusal(&dir, scene.as_bytes()).contains("not a granular checkpoint"));

@@ -29,7 +29,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Kind, Simulation};
+use super::{Kind, PackedEvent, Simulation};
 use crate::error::{Error, Result};
 
 const MAGIC: [u8; 8] = *b"GRANCKPT";
@@ -102,18 +102,22 @@ impl Simulation {
             ));
         }
         let spins = if self.rough { n } else { 0 };
+        let kicked_grains = if self.kicks.is_some() { n } else { 0 };
+        let dated = if self.protects() { n } else { 0 };
         for (name, len, expected) in [
             ("angular velocities", g.angular_velocity.len(), spins),
             ("collision counters", g.counter.len(), n),
-            ("last collision times", g.last_collision.len(), n),
+            ("last collision times", g.last_collision.len(), dated),
             ("species", g.species.len(), n),
             ("levels", g.level.len(), n),
-            ("inverse masses", g.inv_mass.len(), n),
-            ("inverse inertias", g.inv_inertia.len(), n),
             ("events", self.events.len(), n),
             ("ids by place", self.id_of.len(), n),
             ("places by id", self.place_of.len(), n),
-            ("grains in the kick order", self.kick_order.order.len(), n),
+            (
+                "grains in the kick order",
+                self.kick_order.order.len(),
+                kicked_grains,
+            ),
         ] {
             if len != expected {
                 return Err(format!("{len} {name} where {expected} are needed"));
@@ -123,9 +127,11 @@ impl Simulation {
         if self.scene.species.len() != species
             || self.materials.len() != species * species
             || self.wall_materials.len() != species
+            || self.inv_mass.len() != species
+            || self.inv_inertia.len() != species
             || g.species.iter().any(|&s| s as usize >= species)
         {
-            return Err("species and material tables do not match".into());
+            return Err("species, mass and material tables do not match".into());
         }
         let levels = &self.levels;
         if levels.grids.is_empty()
@@ -137,16 +143,19 @@ impl Simulation {
         for (l, grid) in levels.grids.iter().enumerate() {
             grid.check(n, |i| g.level[i] as usize == l)?;
         }
-        for (i, e) in self.events.iter().enumerate() {
-            let fits = match e.kind {
-                Kind::Nothing => e.time == f64::INFINITY,
-                Kind::Pair { partner, .. } => partner as usize != i && (partner as usize) < n,
-                Kind::Plate => self.plate.is_some(),
-                Kind::Lid => self.lid.is_some() && (self.plate.is_some() || !self.lid_shakes),
-                Kind::Wall { axis, .. } => axis < 2,
-                Kind::Cylinder => self.cylinder.is_some(),
-                Kind::Cross { axis, .. } => axis < 3,
-            };
+        for (i, packed) in self.events.iter().enumerate() {
+            let e = packed.event();
+            // A tag or word that no event packs to is as wrong as an event that does not fit.
+            let fits = PackedEvent::from(e) == *packed
+                && match e.kind {
+                    Kind::Nothing => e.time == f64::INFINITY,
+                    Kind::Pair { partner, .. } => partner as usize != i && (partner as usize) < n,
+                    Kind::Plate => self.plate.is_some(),
+                    Kind::Lid => self.lid.is_some() && (self.plate.is_some() || !self.lid_shakes),
+                    Kind::Wall { axis, .. } => axis < 2,
+                    Kind::Cylinder => self.cylinder.is_some(),
+                    Kind::Cross { axis, .. } => axis < 3,
+                };
             if !fits || e.time.is_nan() {
                 return Err(format!("grain {i}'s next event does not fit the scene"));
             }
@@ -165,7 +174,7 @@ impl Simulation {
                 return Err("the kick order is not an order of the grains".into());
             }
         }
-        if self.kick_order.cursor > n {
+        if self.kick_order.cursor > self.kick_order.order.len() {
             return Err("the kick order is past its end".into());
         }
         if self
