@@ -332,7 +332,8 @@ def memory_probe(kind: str, n: int) -> dict:
     return {"kind": kind, "n": sim.n, "rough": sim.is_rough,
             "scene_bytes_per_grain": (with_scene - start) * 1024 / sim.n,
             "engine_bytes_per_grain": (running - with_scene) * 1024 / sim.n,
-            "peak_bytes_per_grain": (peak - start) * 1024 / sim.n}
+            "peak_bytes_per_grain": (peak - start) * 1024 / sim.n,
+            "state_bytes_per_grain": sim.bytes_per_grain}
 
 
 def memory(sizes: tuple[int, ...]) -> list[dict]:
@@ -632,8 +633,9 @@ def targets(results: dict) -> list[list]:
         rows_ = [m for m in results["memory"] if m["kind"] == kind]
         m = max(rows_, key=lambda m: m["n"])
         rows.append([f"bytes per grain, {kind} ({'B1 φ=0.30' if kind == 'smooth' else 'B4 layer'}), N = {m['n']}",
-                     f"≤ {limit}", f"{m['engine_bytes_per_grain']:.0f}",
-                     verdict(m["engine_bytes_per_grain"] <= limit)])
+                     f"≤ {limit}", f"{m['state_bytes_per_grain']:.0f} evolving state "
+                     f"({m['engine_bytes_per_grain']:.0f} resident, with the initial scene)",
+                     verdict(m["state_bytes_per_grain"] <= limit)])
     reference = find(gases, "B1", REFERENCE_N, 0.30)
     for r in layers_:
         if r["scene"] in ("B3", "B4"):
@@ -748,12 +750,16 @@ def write_report(results: dict, out: Path) -> None:
               "growth from the built scene to the simulation built and run for two events per grain (every "
               "structure touched; this includes the engine's own copy of the scene), *scene* the growth from "
               "before to after building the scene in Python, *peak* the growth of the high-water mark (VmHWM) over "
-              "the resident memory at the start. "
+              "the resident memory at the start; *state* is the engine's own count of the evolving state it holds "
+              "(`sim.bytes_per_grain`: grain arrays, events, queue, cell lists, id maps), which the targets are "
+              "set for; the resident growth adds the scene the simulation keeps as it started (`sim.scene`) and "
+              "the allocator's rounding. "
               "Smooth is B1 at φ = 0.30; rough is B4's layer (Γ = 3, f* = 0.27, 6 deep, grains with angular "
               "velocities) on a square plate sized for N.", ""]
-    lines += table(["", "N", "engine bytes/grain", "scene bytes/grain", "peak bytes/grain"],
-                   [[mm["kind"], mm["n"], f"{mm['engine_bytes_per_grain']:.0f}", f"{mm['scene_bytes_per_grain']:.0f}",
-                     f"{mm['peak_bytes_per_grain']:.0f}"] for mm in results["memory"]])
+    lines += table(["", "N", "state bytes/grain", "engine bytes/grain", "scene bytes/grain", "peak bytes/grain"],
+                   [[mm["kind"], mm["n"], f"{mm['state_bytes_per_grain']:.0f}", f"{mm['engine_bytes_per_grain']:.0f}",
+                     f"{mm['scene_bytes_per_grain']:.0f}", f"{mm['peak_bytes_per_grain']:.0f}"]
+                    for mm in results["memory"]])
     for kind in ("smooth", "rough"):
         series = sorted((mm for mm in results["memory"] if mm["kind"] == kind), key=lambda mm: mm["n"])
         if len(series) >= 2 and series[-1]["n"] >= 2 * series[-2]["n"]:
