@@ -278,11 +278,18 @@ pub struct Grains {
 }
 
 impl Grains {
+    /// The grain at place k has changed velocity (a kick or a collision): predictions of
+    /// partners with it are stale.
+    #[inline]
+    fn changed_velocity(&mut self, k: usize) {
+        self.counter[k] = self.counter[k].wrapping_add(1);
+    }
+
     /// The grain at place k has changed velocity in a collision now: predictions of partners
     /// with it are stale, and collapse protection dates its last collision.
     #[inline]
     fn collided(&mut self, k: usize, now: f64) {
-        self.counter[k] = self.counter[k].wrapping_add(1);
+        self.changed_velocity(k);
         if let Some(t) = self.last_collision.get_mut(k) {
             *t = now;
         }
@@ -1205,9 +1212,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             let impulse = xi / (inv_mi * inv_mj).sqrt();
             g.flight[i].velocity += impulse * inv_mi;
             g.flight[j].velocity -= impulse * inv_mj;
-            for k in [i, j] {
-                g.counter[k] = g.counter[k].wrapping_add(1);
-            }
+            g.changed_velocity(i);
+            g.changed_velocity(j);
             kicked.push(i);
             kicked.push(j);
         }

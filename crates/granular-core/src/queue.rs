@@ -127,8 +127,12 @@ impl EventQueue {
 
     /// Bytes held by the calendar.
     pub fn bytes(&self) -> usize {
-        self.time.len() * (8 + 4 + 4 + 4)
-            + 4 * self.head.len()
+        use std::mem::size_of_val;
+        size_of_val(&self.time[..])
+            + size_of_val(&self.id[..])
+            + size_of_val(&self.next[..])
+            + size_of_val(&self.prev[..])
+            + size_of_val(&self.head[..])
             + self.heap.capacity() * std::mem::size_of::<Entry>()
     }
 
