@@ -212,6 +212,31 @@ impl Grid {
         }
     }
 
+    /// Calls `f(j)` for the first grain of each of the 27 cells around the cell with coordinates
+    /// `k`, and starts loading the link to each one's successor: enough to prefetch a
+    /// neighbourhood without waiting on its lists.
+    #[inline]
+    pub fn for_each_first_around(&self, k: [usize; 3], mut f: impl FnMut(usize)) {
+        let nx = self.axes[0].count;
+        let (x, y, z) = (
+            self.around(0, k[0], 1),
+            self.around(1, k[1], nx),
+            self.around(2, k[2], nx * self.axes[1].count),
+        );
+        for iz in 0..z.len {
+            for iy in 0..y.len {
+                let row = z.offset[iz] + y.offset[iy];
+                for ix in 0..x.len {
+                    let j = self.head[row + x.offset[ix]];
+                    if j != NONE {
+                        crate::memory::prefetch(&self.next[j as usize]);
+                        f(j as usize);
+                    }
+                }
+            }
+        }
+    }
+
     /// The cells next to coordinate `k` along axis `a`, and k's own, in increasing order.
     #[inline(always)]
     fn around(&self, a: usize, k: usize, stride: usize) -> Around {

@@ -18,6 +18,7 @@ use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
 use crate::plate::{contact_tolerance, Drive, PlateMotion};
+use crate::memory::prefetch;
 use crate::queue::EventQueue;
 use crate::rng::Rng;
 use crate::scene::{Change, Scene, Setting, Side, Vertical};
@@ -368,6 +369,9 @@ struct Kicks {
     next: f64,
 }
 
+/// State size from which the engine prefetches (see `Simulation::outgrows_core_cache`).
+const PREFETCH_FROM_BYTES: f64 = (4 << 20) as f64;
+
 /// The order in which grains are kicked: a fresh random permutation each round, so every grain
 /// is kicked exactly once per round and the kicks a grain receives over a round sum to an
 /// exact Gaussian (random picks would give each grain a Poisson number of kicks, whose excess
@@ -608,6 +612,14 @@ impl Simulation {
         sim.plan_next_change();
         sim.dispatch(|s| s.predict_all());
         Ok(sim)
+    }
+
+    /// Whether the evolving state is larger than a core's own cache on current servers (the
+    /// 2–4 MiB of L2), so that looking a grain up is a wait on memory and prefetching pays: at
+    /// 10⁶ grains it gains about a fifth, while in a state that fits it only adds work (about
+    /// a tenth at 10⁴ grains).
+    fn outgrows_core_cache(&self) -> bool {
+        self.bytes_per_grain() * self.n() as f64 >= PREFETCH_FROM_BYTES
     }
 
     /// Whether collapse protection acts in this run: the t_c model with t_c > 0.
@@ -1096,6 +1108,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut until_local = until - self.sim.epoch;
         let mut done = 0u64;
         let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
+        let prefetching = self.sim.outgrows_core_cache();
         loop {
             if self.sim.counters.events >= self.sim.next_sort {
                 self.sim.sort_in_memory();
@@ -1148,6 +1161,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             done += 1;
             self.sim.now = t;
             self.sim.counters.events += 1;
+            if prefetching {
+                self.prefetch_likely_next();
+            }
             match self.sim.events[i].kind() {
                 Kind::Pair {
                     partner,
@@ -1174,6 +1190,23 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 }
             }
         }
+    }
+
+    /// Starts loading what the event after this one will most likely read: its grain, the
+    /// first grain of each cell around it and their queue entries. In a large scene each of
+    /// those is a wait on memory; started now, the waits overlap this event's work.
+    #[inline]
+    fn prefetch_likely_next(&self) {
+        let sim = &*self.sim;
+        let Some(k) = sim.queue.likely_next() else {
+            return;
+        };
+        let g = &sim.grains;
+        prefetch(&g.flight[k]);
+        prefetch(&sim.events[k]);
+        sim.queue.prefetch(k);
+        let grid = &sim.levels.grids[g.level[k] as usize];
+        grid.for_each_first_around(grid.coords(grid.cell_of(k)), |j| prefetch(&g.flight[j]));
     }
 
     /// Kick or schedule change, whichever is due now.

@@ -21,8 +21,26 @@
 //! ```
 //!
 //! It changes where memory comes from, never a number the engine computes.
+//!
+//! [`prefetch`] asks the processor to start loading a value it will need soon, so that the
+//! wait for memory overlaps other work.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+
+/// Starts loading the cache line that holds `value` into every cache level, without waiting
+/// for it. A hint only: it never faults and changes no value.
+#[inline(always)]
+pub fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch reads nothing into the program and cannot fault, whatever the address;
+    // this one is a valid reference besides.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}
 
 /// The global allocator that puts allocations of 2 MiB or more on transparent huge pages.
 #[derive(Debug, Clone, Copy, Default)]

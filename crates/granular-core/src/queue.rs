@@ -146,6 +146,33 @@ impl EventQueue {
         Some((e.grain as usize, e.time))
     }
 
+    /// The grain whose event most likely comes after the earliest one (the smaller child of the
+    /// current heap's root, else the first grain of the next bucket), for prefetching; None
+    /// when neither exists.
+    #[inline]
+    pub fn likely_next(&self) -> Option<usize> {
+        match self.heap.len() {
+            0 | 1 => {
+                let b = (self.current + 1) as usize & (self.head.len() - 1);
+                let first = self.head[b];
+                (first != NONE && self.current + 1 < self.horizon).then_some(first as usize)
+            }
+            2 => Some(self.heap[1].grain as usize),
+            _ => {
+                let (a, b) = (&self.heap[1], &self.heap[2]);
+                Some(if a.before(b) { a.grain } else { b.grain } as usize)
+            }
+        }
+    }
+
+    /// Starts loading what re-scheduling grain `i` reads.
+    #[inline]
+    pub fn prefetch(&self, i: usize) {
+        crate::memory::prefetch(&self.time[i]);
+        crate::memory::prefetch(&self.next[i]);
+        crate::memory::prefetch(&self.prev[i]);
+    }
+
     /// Opens the next bucket that holds a grain, rebuilding the calendar when the last one is
     /// used up; false when no grain has a finite time. Rare (every few events), so kept out of
     /// line.
@@ -545,5 +572,34 @@ mod tests {
             q.schedule(i, f64::INFINITY);
             copy.schedule(i, f64::INFINITY);
         }
+    }
+
+    /// The prefetch guess is always a grain of the queue, and whenever the current bucket holds
+    /// two grains or more, it is the one that comes next once the earliest has gone.
+    #[test]
+    fn the_likely_next_grain_is_the_second_earliest_within_the_current_bucket() {
+        let n = 2000;
+        let mut rng = Rng::new(11);
+        let mut q = EventQueue::new(n);
+        for i in 0..n {
+            q.schedule(i, 10.0 * rng.uniform());
+        }
+        let (mut checked, mut guessed) = (0, 0);
+        for _ in 0..n - 1 {
+            let (i, _) = q.peek().unwrap();
+            let guess = q.likely_next();
+            let in_heap = q.heap.len() >= 2;
+            q.schedule(i, f64::INFINITY);
+            let (next, _) = q.peek().unwrap();
+            if let Some(k) = guess {
+                assert!(k < n);
+                guessed += 1;
+            }
+            if in_heap {
+                assert_eq!(guess, Some(next));
+                checked += 1;
+            }
+        }
+        assert!(checked > n / 2 && guessed > checked, "{checked} of {guessed}");
     }
 }

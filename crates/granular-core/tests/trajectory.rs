@@ -55,6 +55,14 @@ fn vibrated_layer_trajectory_is_unchanged() {
     assert_eq!(hash, LAYER, "got {hash:#x}");
 }
 
+/// 40 000 grains hold more state than a core's own cache, so the engine prefetches; the
+/// fingerprint was taken before prefetching existed.
+#[test]
+fn a_gas_larger_than_a_core_cache_keeps_its_trajectory() {
+    let hash = fingerprint(elastic_gas(40_000, 0.3, 2).unwrap(), 200_000);
+    assert_eq!(hash, LARGE_GAS, "got {hash:#x}");
+}
+
 /// Sorting grains in memory by cell changes where their state is stored, never the run: with
 /// sorts every third of an event per grain, never, or at the default interval, a heated gas
 /// (kicks pick grains by id), a mixture of size ratio 4 (two grids) and a rough layer come out
@@ -90,3 +98,4 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
 
 const GAS: u64 = 0x365cc19300a90485;
 const LAYER: u64 = 0xa99c90aa1eece9ca;
+const LARGE_GAS: u64 = 0x82e6a6961e75461c;
