@@ -38,6 +38,9 @@ REPOSITORY = Path(__file__).resolve().parent.parent
 #: a whole face-centred cubic lattice.
 REFERENCE_N = 10_976
 
+#: The sizes whose rates the cost-growth target compares.
+TARGET_GROWTH_SIZES = (10_000, 1_000_000)
+
 
 # ----------------------------------------------------------------------------------- tiers
 
@@ -71,6 +74,10 @@ class Tier:
     #: B4's plate side and B5's length in σ (the shorter tiers run smaller patches of them).
     b4_side: float = 100.0
     b5_length: float = 200.0
+    #: Alternating timed stretches of two sizes of each gas series, for the ratio of their rates
+    #: (the two sides then share the machine's state of the moment); run where both sizes are.
+    growth_sizes: tuple[int, int] = TARGET_GROWTH_SIZES
+    growth_rounds: int = 6
 
 
 TIERS = {
@@ -94,7 +101,8 @@ TIERS = {
     ),
     # A check that every part of the report runs; its numbers mean nothing.
     "smoke": Tier(
-        name="smoke", sizes=(1_000,), warmup_collisions=1, heated_warmup_collisions=1, warmup_event_cap=20_000,
+        name="smoke", sizes=(500, 1_000), growth_sizes=(500, 1_000), growth_rounds=2,
+        warmup_collisions=1, heated_warmup_collisions=1, warmup_event_cap=20_000,
         gas_events=20_000, layer_warmup_cycles=0, layer_cycles=1 / 32, readings_per_cycle=32,
         contact_times=(1e-5, 1e-4), crossover_velocities=(1.0, 3.0), root_tolerances=(1e-12, 1e-6),
         cell_widths=(1.0, 2.0), overhead_events=20_000, overhead_repeats=2, b4_side=40.0, b5_length=100.0,
@@ -221,13 +229,37 @@ def equilibrate_gas(sim: gr.Simulation, tier: Tier) -> None:
         sim.run(events=int(min(sim.n, cap - sim.counters["events"])) or 1)
 
 
-def measure_gas(gas: gr.Scene, tier: Tier, **labels) -> dict:
+def measure_gas(gas: gr.Scene, tier: Tier, **labels) -> tuple[dict, gr.Simulation]:
+    """The gas's rates and error figures after equilibration, and the simulation, which goes on."""
     sim = gr.Simulation(gas)
     equilibrate_gas(sim, tier)
     warmup = sim.counters
     result = timed_run(sim, pieces=10, events=tier.gas_events)
     return {**labels, "n": sim.n, "warmup_events": warmup["events"],
-            "warmup_collisions_per_grain": warmup["pair_collisions"] / sim.n, **result}
+            "warmup_collisions_per_grain": warmup["pair_collisions"] / sim.n, **result}, sim
+
+
+def paired_growth(small: gr.Simulation, large: gr.Simulation, tier: Tier, **labels) -> dict:
+    """Collisions/s of the large gas over the small one's, from ``tier.growth_rounds`` rounds of
+    one timed stretch of each, back to back: a slow moment of the machine slows both sides of a
+    round, so the ratios scatter less than ratios of rates measured minutes apart."""
+    events = max(1, tier.gas_events // tier.growth_rounds)
+    rates = {"small": [], "large": []}
+    for _ in range(tier.growth_rounds):
+        for side, sim in (("small", small), ("large", large)):
+            before = sim.counters["pair_collisions"]
+            start = time.perf_counter()
+            sim.run(events=events)
+            seconds = time.perf_counter() - start
+            rates[side].append((sim.counters["pair_collisions"] - before) / seconds)
+    ratios = [b / a for a, b in zip(rates["small"], rates["large"])]
+    record = {**labels, "small_n": small.n, "large_n": large.n, "events_per_stretch": events,
+              "small_collisions_per_second": rates["small"], "large_collisions_per_second": rates["large"],
+              "ratios": ratios, "median": float(np.median(ratios)), "low": min(ratios), "high": max(ratios)}
+    say(f"{record['scene']:<4} {record['variant']:<22} collisions/s at N={large.n} over N={small.n}: "
+        f"median {record['median']:.3g} of {len(ratios)} paired stretches ({record['low']:.3g} to "
+        f"{record['high']:.3g})")
+    return record
 
 
 def measure_layer(layer: gr.Scene, tier: Tier, **labels) -> dict:
@@ -257,18 +289,23 @@ def show(record: dict) -> dict:
 
 # ----------------------------------------------------------------------------------- sections
 
-def gases(tier: Tier, sizes: tuple[int, ...]) -> list[dict]:
-    """B1 and B2 at every size, and B1 at the reference size of the targets."""
-    records = []
-    for phi in (0.30, 0.45):
-        for n in sorted(set(sizes) | {REFERENCE_N}):
-            records.append(show(measure_gas(b1(n, phi), tier, scene="B1", variant=f"φ={phi:.2f}",
-                                            packing_fraction=phi)))
-    for phi in (0.0429, 0.214):
-        for n in sorted(sizes):
-            records.append(show(measure_gas(b2(n, phi), tier, scene="B2", variant=f"e=0.5 φ={phi}",
-                                            packing_fraction=phi)))
-    return records
+def gases(tier: Tier, sizes: tuple[int, ...]) -> tuple[list[dict], list[dict]]:
+    """B1 and B2 at every size, and B1 at the reference size of the targets; and, where a series
+    has both 10⁴ and 10⁶ grains, their paired cost-growth ratio."""
+    series = [("B1", b1, phi, f"φ={phi:.2f}", sorted(set(sizes) | {REFERENCE_N})) for phi in (0.30, 0.45)]
+    series += [("B2", b2, phi, f"e=0.5 φ={phi}", sorted(sizes)) for phi in (0.0429, 0.214)]
+    records, growth = [], []
+    for scene, make, phi, variant, ns in series:
+        labels = {"scene": scene, "variant": variant, "packing_fraction": phi}
+        kept = {}
+        for n in ns:
+            record, sim = measure_gas(make(n, phi), tier, **labels)
+            records.append(show(record))
+            if n in tier.growth_sizes:
+                kept[n] = sim
+        if len(kept) == 2:
+            growth.append(paired_growth(*(kept[n] for n in tier.growth_sizes), tier, **labels))
+    return records, growth
 
 
 def layers(tier: Tier) -> list[dict]:
@@ -303,9 +340,9 @@ def knobs(tier: Tier) -> dict[str, list[dict]]:
             r["kinetic_deviation"] = r["kinetic_per_grain"] / reference - 1.0
     for phi in (0.30, 0.45):
         for width in tier.cell_widths:
-            curves["cell_width"].append(show(measure_gas(
-                b1(REFERENCE_N, phi).with_numerics(cell_width=width), tier, scene="B1",
-                variant=f"φ={phi:.2f} width={width:g}", packing_fraction=phi, knob=width)))
+            record, _ = measure_gas(b1(REFERENCE_N, phi).with_numerics(cell_width=width), tier, scene="B1",
+                                    variant=f"φ={phi:.2f} width={width:g}", packing_fraction=phi, knob=width)
+            curves["cell_width"].append(show(record))
     return curves
 
 
@@ -622,11 +659,13 @@ def targets(results: dict) -> list[list]:
                      verdict(r["collisions_per_second"] >= target)])
     for scene, phi, name in (("B1", 0.30, "0.30"), ("B1", 0.45, "0.45"), ("B2", 0.0429, "0.0429"),
                              ("B2", 0.214, "0.214")):
-        small, large = find(gases, scene, 10_000, phi), find(gases, scene, 1_000_000, phi)
         what = f"{scene} φ={name}: collisions/s at N = 10⁶ over N = 10⁴"
-        if small and large:
-            ratio = large["collisions_per_second"] / small["collisions_per_second"]
-            rows.append([what, "≥ 0.80", g(ratio), verdict(ratio >= 0.8)])
+        paired = [r for r in results["growth"] if r["scene"] == scene and r["packing_fraction"] == phi
+                  and (r["small_n"], r["large_n"]) == TARGET_GROWTH_SIZES]
+        if paired:
+            r = paired[0]
+            rows.append([what, "≥ 0.80", f"{g(r['median'])} (median of {len(r['ratios'])} paired stretches, "
+                         f"{g(r['low'])} to {g(r['high'])})", verdict(r["median"] >= 0.8)])
         else:
             rows.append([what, "≥ 0.80", "not measured (needs sizes 1e4 and 1e6)", verdict(None)])
     for kind, limit in (("smooth", 150), ("rough", 250)):
@@ -738,6 +777,15 @@ def write_report(results: dict, out: Path) -> None:
                      r["protected_fraction"] if r["scene"] != "B1" else None] for r in main])
 
     lines += ["## Rate against N", "", "![rate against N](rate_vs_n.png)", ""]
+    if results["growth"]:
+        sizes = tier["growth_sizes"]
+        lines += [f"Cost growth, paired: each series' {sizes[0]}- and {sizes[1]}-grain gases, kept "
+                  "running after their measurements below, take turns at timed stretches of "
+                  f"{results['growth'][0]['events_per_stretch']} events, so a slow moment of the machine slows "
+                  "both sides of a pair; the targets use the median ratio.", ""]
+        lines += table(["scene", "", "collisions/s ratio, median", "lowest", "highest", "pairs"],
+                       [[r["scene"], r["variant"], g(r["median"]), g(r["low"]), g(r["high"]), len(r["ratios"])]
+                        for r in results["growth"]])
     lines += table(["scene", "", "N", "events/s", "pair collisions/s", "µs per collision", "energy drift",
                     "largest pair overlap", "CPU share"],
                    [[r["scene"], r["variant"], r["n"], r["events_per_second"], r["collisions_per_second"],
@@ -914,7 +962,7 @@ def main(argv: list[str] | None = None) -> int:
     say(f"granular benchmark report, tier {tier.name}, sizes {list(tier.sizes)}, "
         f"on {results['machine']['cpu']} ({results['machine']['usable_cpus']} CPUs)")
     say("-- B1 and B2 against N")
-    results["gases"] = gases(tier, tier.sizes)
+    results["gases"], results["growth"] = gases(tier, tier.sizes)
     say("-- vibrated layers B3, B4, B5")
     results["layers"] = layers(tier)
     say("-- knobs")

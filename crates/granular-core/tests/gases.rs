@@ -148,7 +148,12 @@ fn heated_gas_a2_grows_with_density_as_in_the_seed() {
 /// 36σ and beyond, so it comes from density and temperature fluctuations longer than a few
 /// mean free paths (cell counts scatter twice as much as at e = 0.9), which the homogeneous
 /// Enskog theory leaves out. It is there within 25 collisions per grain of the start. The
-/// seed's box is 105σ. Run with `--ignored`.
+/// seed's box is 105σ. It is not the kicks' discreteness: with δ̄t = 1/(40ν_E), 1/(10ν_E) and
+/// 3/(10ν_E), a₂ = 0.0289 ± 0.0007, 0.0293 ± 0.0010 and 0.0300 ± 0.0006 (4000 grains). Taking
+/// each grain's c⁴ against its own cell's temperature (estimated without bias from the
+/// cell's other grains) lowers a₂ smoothly with the cell, 0.0289 at 18σ, 0.0277 at 12σ, 0.0264
+/// at 9σ, 0.0234 at 6σ, 0.0205 at 4.6σ: energies are correlated at every scale, and no cell
+/// size gives a plateau to read a homogeneous value from. Run with `--ignored`.
 #[test]
 #[ignore = "known disagreement: a2 is 12–15% above van Noije–Ernst at φ = 0.0429, e = 0.5"]
 fn heated_gas_at_e_0_5_and_nu_0_has_the_van_noije_ernst_a2() {
