@@ -237,6 +237,31 @@ impl Grid {
         }
     }
 
+    /// Starts loading the heads of the 27 cells around the cell with coordinates `k`.
+    #[inline]
+    pub fn prefetch_heads_around(&self, k: [usize; 3]) {
+        let nx = self.axes[0].count;
+        let (x, y, z) = (
+            self.around(0, k[0], 1),
+            self.around(1, k[1], nx),
+            self.around(2, k[2], nx * self.axes[1].count),
+        );
+        for iz in 0..z.len {
+            for iy in 0..y.len {
+                let row = z.offset[iz] + y.offset[iy];
+                // A row's three heads span at most two cache lines.
+                crate::memory::prefetch(&self.head[row + x.offset[0]]);
+                crate::memory::prefetch(&self.head[row + x.offset[x.len - 1]]);
+            }
+        }
+    }
+
+    /// Starts loading which cell grain `i` is in.
+    #[inline]
+    pub fn prefetch_cell_of(&self, i: usize) {
+        crate::memory::prefetch(&self.cell_of[i]);
+    }
+
     /// The cells next to coordinate `k` along axis `a`, and k's own, in increasing order.
     #[inline(always)]
     fn around(&self, a: usize, k: usize, stride: usize) -> Around {

@@ -17,8 +17,8 @@ use std::f64::consts::TAU;
 use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
-use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::memory::prefetch;
+use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::queue::EventQueue;
 use crate::rng::Rng;
 use crate::scene::{Change, Scene, Setting, Side, Vertical};
@@ -389,6 +389,13 @@ impl KickOrder {
             order: (0..n as u32).collect(),
             cursor: n,
         }
+    }
+
+    /// The ids of the `count` grains to be kicked after the next `skip`, as far as this round
+    /// has drawn them.
+    fn upcoming(&self, skip: usize, count: usize) -> &[u32] {
+        let from = (self.cursor + skip).min(self.order.len());
+        &self.order[from..(from + count).min(self.order.len())]
     }
 
     /// The next grain to kick, other than `not` (a pair's first grain).
@@ -1129,6 +1136,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 done += 1;
                 self.sim.now = global;
                 self.sim.counters.events += 1;
+                if prefetching {
+                    self.prefetch_kicks_ahead();
+                }
                 self.global_event();
                 continue;
             }
@@ -1201,6 +1211,51 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let Some(k) = sim.queue.likely_next() else {
             return;
         };
+        self.prefetch_neighbourhood(k);
+    }
+
+    /// Starts loading what the coming heating kicks will read. Kicks pick grains all over the
+    /// box, so in a large gas every step from a kicked grain's id to its neighbours is a wait
+    /// on memory: its place, then its cell, then the cells' heads, then their grains. The kick
+    /// order is drawn a round ahead, so the kicks to come are known: this takes one step for
+    /// each of the next four kicks, and each load has a kick's time to arrive.
+    #[inline]
+    fn prefetch_kicks_ahead(&self) {
+        let sim = &*self.sim;
+        let Some(kicks) = sim.kicks else {
+            return;
+        };
+        let per_kick = 2 * kicks.pairs as usize;
+        let ahead = |kick: usize| sim.kick_order.upcoming(kick * per_kick, per_kick);
+        let place = |id: u32| sim.place_of[id as usize] as usize;
+        let g = &sim.grains;
+        let grids = &sim.levels.grids;
+        for &id in ahead(4) {
+            prefetch(&sim.place_of[id as usize]);
+        }
+        for &id in ahead(3) {
+            let k = place(id);
+            prefetch(&g.flight[k]);
+            prefetch(&g.level[k]);
+            for grid in grids {
+                grid.prefetch_cell_of(k);
+            }
+        }
+        for &id in ahead(2) {
+            let k = place(id);
+            let grid = &grids[g.level[k] as usize];
+            grid.prefetch_heads_around(grid.coords(grid.cell_of(k)));
+        }
+        for &id in ahead(1) {
+            self.prefetch_neighbourhood(place(id));
+        }
+    }
+
+    /// Starts loading grain k, its event and queue entry, and the first grain of each cell
+    /// around it.
+    #[inline]
+    fn prefetch_neighbourhood(&self, k: usize) {
+        let sim = &*self.sim;
         let g = &sim.grains;
         prefetch(&g.flight[k]);
         prefetch(&sim.events[k]);

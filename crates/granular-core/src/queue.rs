@@ -600,6 +600,9 @@ mod tests {
                 checked += 1;
             }
         }
-        assert!(checked > n / 2 && guessed > checked, "{checked} of {guessed}");
+        assert!(
+            checked > n / 2 && guessed > checked,
+            "{checked} of {guessed}"
+        );
     }
 }

@@ -55,12 +55,15 @@ fn vibrated_layer_trajectory_is_unchanged() {
     assert_eq!(hash, LAYER, "got {hash:#x}");
 }
 
-/// 40 000 grains hold more state than a core's own cache, so the engine prefetches; the
-/// fingerprint was taken before prefetching existed.
+/// 40 000 grains hold more state than a core's own cache, so the engine prefetches (the next
+/// event's neighbourhood, and in a heated gas the coming kicks'); the fingerprints were taken
+/// before prefetching existed.
 #[test]
-fn a_gas_larger_than_a_core_cache_keeps_its_trajectory() {
+fn gases_larger_than_a_core_cache_keep_their_trajectories() {
     let hash = fingerprint(elastic_gas(40_000, 0.3, 2).unwrap(), 200_000);
     assert_eq!(hash, LARGE_GAS, "got {hash:#x}");
+    let hash = fingerprint(heated_gas(40_000, 0.0429, 0.5, 2).unwrap(), 200_000);
+    assert_eq!(hash, LARGE_HEATED_GAS, "got {hash:#x}");
 }
 
 /// Sorting grains in memory by cell changes where their state is stored, never the run: with
@@ -99,3 +102,4 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
 const GAS: u64 = 0x365cc19300a90485;
 const LAYER: u64 = 0xa99c90aa1eece9ca;
 const LARGE_GAS: u64 = 0x82e6a6961e75461c;
+const LARGE_HEATED_GAS: u64 = 0x7029edf95d544d15;
