@@ -190,6 +190,8 @@ impl Grid {
     /// [`Grid::for_each_neighbour`] of the cell with coordinates `k`.
     #[inline(always)]
     pub fn for_each_neighbour_at(&self, k: [usize; 3], mut f: impl FnMut(usize, DVec3)) {
+        // The stencil written out rather than taken from `stencil`, which costs this walk, the
+        // engine's hottest loop, 0.9% more instructions per event.
         let nx = self.axes[0].count;
         let (x, y, z) = (
             self.around(0, k[0], 1),
@@ -217,12 +219,7 @@ impl Grid {
     /// neighbourhood without waiting on its lists.
     #[inline]
     pub fn for_each_first_around(&self, k: [usize; 3], mut f: impl FnMut(usize)) {
-        let nx = self.axes[0].count;
-        let (x, y, z) = (
-            self.around(0, k[0], 1),
-            self.around(1, k[1], nx),
-            self.around(2, k[2], nx * self.axes[1].count),
-        );
+        let [x, y, z] = self.stencil(k);
         for iz in 0..z.len {
             for iy in 0..y.len {
                 let row = z.offset[iz] + y.offset[iy];
@@ -240,12 +237,7 @@ impl Grid {
     /// Starts loading the heads of the 27 cells around the cell with coordinates `k`.
     #[inline]
     pub fn prefetch_heads_around(&self, k: [usize; 3]) {
-        let nx = self.axes[0].count;
-        let (x, y, z) = (
-            self.around(0, k[0], 1),
-            self.around(1, k[1], nx),
-            self.around(2, k[2], nx * self.axes[1].count),
-        );
+        let [x, y, z] = self.stencil(k);
         for iz in 0..z.len {
             for iy in 0..y.len {
                 let row = z.offset[iz] + y.offset[iy];
@@ -260,6 +252,18 @@ impl Grid {
     #[inline]
     pub fn prefetch_cell_of(&self, i: usize) {
         crate::memory::prefetch(&self.cell_of[i]);
+    }
+
+    /// The 27 cells around the cell with coordinates `k`, axis by axis, with offsets in the
+    /// cell array (for the prefetches; the neighbour walk writes it out).
+    #[inline(always)]
+    fn stencil(&self, k: [usize; 3]) -> [Around; 3] {
+        let nx = self.axes[0].count;
+        [
+            self.around(0, k[0], 1),
+            self.around(1, k[1], nx),
+            self.around(2, k[2], nx * self.axes[1].count),
+        ]
     }
 
     /// The cells next to coordinate `k` along axis `a`, and k's own, in increasing order.

@@ -1237,6 +1237,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             let k = place(id);
             prefetch(&g.flight[k]);
             prefetch(&g.level[k]);
+            // Its level is still on its way, so its cell is asked of every grid.
             for grid in grids {
                 grid.prefetch_cell_of(k);
             }
