@@ -558,7 +558,8 @@ class Scene:
         ))
 
     def with_numerics(self, cell_width: float | None = None, root_tolerance: float | None = None,
-                      sort_interval: float | None = None) -> "Scene":
+                      sort_interval: float | None = None,
+                      neighbour_skin: float | str | None = None) -> "Scene":
         """The same scene with the numerical settings that trade speed against error changed
         where given (the benchmark report shows the trade for each).
 
@@ -573,11 +574,31 @@ class Scene:
         sort_interval : grains are sorted in memory by cell every this many events per grain
             (default 20; 0 never), which keeps runs of 10⁵ grains and more from waiting on
             memory. It changes the speed only: the trajectory is the same bit for bit.
+        neighbour_skin : ``"auto"`` (the default), 0 for cells, or a skin from 0 to 1 in
+            largest diameters for neighbour lists: each grain then tests only the grains whose
+            list centres were within a diameter and two skins when its list was built, and the
+            list is built again when the grain has moved a skin. Lists need a box periodic
+            along x, y and z, diameters within a factor 2 and sides of at least three list
+            reaches, σ(1 + 2·skin). ``"auto"`` takes 0.25 where lists fit and φ ≥ 1/3 (where
+            they are faster, by half at φ = 0.45) and cells otherwise;
+            :attr:`Simulation.neighbour_skin` says which a run uses. The physics is the same
+            either way; the trajectory differs by round-off.
         """
+        if isinstance(neighbour_skin, str):
+            if neighbour_skin != "auto":
+                raise SceneError(f"invalid neighbour_skin = {neighbour_skin!r}: "
+                                 "must be 'auto' or a number from 0 to 1")
+            skin = math.nan
+        else:
+            skin = None if neighbour_skin is None else _float("neighbour_skin", neighbour_skin)
+            if skin is not None and math.isnan(skin):
+                raise SceneError("invalid neighbour_skin = nan: must be 'auto' or a number "
+                                 "from 0 to 1")
         return self._derived(self._native.with_numerics(
             None if cell_width is None else _float("cell_width", cell_width),
             None if root_tolerance is None else _float("root_tolerance", root_tolerance),
             None if sort_interval is None else _float("sort_interval", sort_interval),
+            skin,
         ))
 
     # ----------------------------------------------------------------------------- text forms
@@ -778,8 +799,12 @@ class Scene:
     @property
     def numerics(self) -> dict:
         """Numerical settings: {cell_width (largest diameters), root_tolerance (σ),
-        sort_interval (events per grain)}."""
-        return self._native.numerics
+        sort_interval (events per grain), neighbour_skin (largest diameters, 0 for cells,
+        ``"auto"`` for the engine's choice)}."""
+        numerics = self._native.numerics
+        if numerics["neighbour_skin"] is None:
+            numerics["neighbour_skin"] = "auto"
+        return numerics
 
     @property
     def pair_materials(self) -> dict[tuple[int, int], dict]:

@@ -361,7 +361,8 @@ class Simulation:
     @property
     def counters(self) -> dict[str, int]:
         """Event counts so far: events (all kinds), pair_collisions, plate_collisions,
-        wall_collisions (side walls and lid), cell_crossings, stale_events,
+        wall_collisions (side walls and lid), cell_crossings, list_rebuilds (a grain left the
+        skin of its neighbour list), stale_events,
         protected_collisions (made elastic by collapse protection), resting_lifts, kicks
         (kick times of white-noise heating, each kicking ``heating["pairs"]`` pairs) and
         schedule_changes (schedule entries applied)."""
@@ -394,6 +395,12 @@ class Simulation:
         """Memory the evolving state holds per grain, in bytes (grain arrays, events, queue,
         cell lists; the scene's copy of the initial state not counted)."""
         return self._native.bytes_per_grain
+
+    @property
+    def neighbour_skin(self) -> float:
+        """Skin of the neighbour lists this run uses, in σ; 0 when it uses cells (see
+        :meth:`Scene.with_numerics`)."""
+        return self._native.neighbour_skin
 
     def largest_overlap(self) -> tuple[float, int, int]:
         """Largest overlap of any two grains now, in σ, and the pair (i, j); an O(n) check."""

@@ -214,6 +214,33 @@ impl Grid {
         }
     }
 
+    /// Calls `f(j)` for every grain j in the 27 cells around the cell with coordinates `k` when
+    /// none of them lies across a periodic boundary or beyond a bounded edge, and returns
+    /// whether it did. Such a cell's nine rows of three are contiguous in the cell array and
+    /// need no image shift: the engine's hottest loop, taken for nearly every cell.
+    #[inline(always)]
+    pub fn for_each_neighbour_inside(&self, k: [usize; 3], mut f: impl FnMut(usize)) -> bool {
+        let [nx, ny, nz] = [self.axes[0].count, self.axes[1].count, self.axes[2].count];
+        if !(k[0] > 0 && k[0] + 1 < nx && k[1] > 0 && k[1] + 1 < ny && k[2] > 0 && k[2] + 1 < nz) {
+            return false;
+        }
+        let layer = nx * ny;
+        let corner = (k[0] - 1) + nx * (k[1] - 1) + layer * (k[2] - 1);
+        for dz in 0..3 {
+            for dy in 0..3 {
+                let row = corner + dz * layer + dy * nx;
+                let heads: [u32; 3] = self.head[row..row + 3].try_into().unwrap();
+                for mut j in heads {
+                    while j != NONE {
+                        f(j as usize);
+                        j = self.next[j as usize];
+                    }
+                }
+            }
+        }
+        true
+    }
+
     /// Calls `f(j)` for the first grain of each of the 27 cells around the cell with coordinates
     /// `k`, and starts loading the link to each one's successor: enough to prefetch a
     /// neighbourhood without waiting on its lists.

@@ -18,6 +18,7 @@ use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
 use crate::memory::prefetch;
+use crate::neighbours::{image_code, leave_skin, split, NeighbourLists, OWN_IMAGE};
 use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::queue::EventQueue;
 use crate::rng::Rng;
@@ -51,6 +52,8 @@ pub enum Kind {
         axis: u8,
         upper: bool,
     },
+    /// Leaving the skin around the centre of the grain's neighbour list.
+    Rebuild,
 }
 
 /// A grain's next event as the engine reads it; it is stored packed in 16 bytes.
@@ -66,6 +69,7 @@ const NO_EVENT: Event = Event {
 };
 
 /// Values of `PackedEvent::partner` that name a kind other than a pair, above every place.
+const REBUILD: u32 = u32::MAX - 6;
 const CROSS: u32 = u32::MAX - 5;
 const WALL: u32 = u32::MAX - 4;
 const PLATE: u32 = u32::MAX - 3;
@@ -74,7 +78,7 @@ const CYLINDER: u32 = u32::MAX - 1;
 const NOTHING: u32 = u32::MAX;
 
 /// Places are below every kind's tag.
-const _: () = assert!(crate::scene::MAX_GRAINS <= CROSS as usize);
+const _: () = assert!(crate::scene::MAX_GRAINS <= REBUILD as usize);
 
 /// An [`Event`] in 16 bytes instead of 24, as one is stored for every grain: `partner` holds
 /// the partner's place in a pair event and a tag above every place otherwise; `word` holds the
@@ -101,6 +105,7 @@ impl From<Event> for PackedEvent {
             Kind::Plate => (PLATE, 0),
             Kind::Lid => (LID, 0),
             Kind::Cylinder => (CYLINDER, 0),
+            Kind::Rebuild => (REBUILD, 0),
             Kind::Nothing => (NOTHING, 0),
         };
         PackedEvent {
@@ -116,10 +121,11 @@ impl PackedEvent {
     fn kind(&self) -> Kind {
         let (axis, upper) = ((self.word >> 1) as u8, self.word & 1 == 1);
         match self.partner {
-            partner if partner < CROSS => Kind::Pair {
+            partner if partner < REBUILD => Kind::Pair {
                 partner,
                 partner_counter: self.word,
             },
+            REBUILD => Kind::Rebuild,
             CROSS => Kind::Cross { axis, upper },
             WALL => Kind::Wall { axis, upper },
             PLATE => Kind::Plate,
@@ -147,6 +153,8 @@ pub struct Counters {
     /// Side-wall and lid collisions.
     pub wall_collisions: u64,
     pub cell_crossings: u64,
+    /// Neighbour lists built again (a grain left its skin).
+    pub list_rebuilds: u64,
     /// Pair events found stale (the partner changed since) and predicted again.
     pub stale_events: u64,
     /// Collisions made elastic by collapse protection (within t_c of a previous one).
@@ -337,8 +345,13 @@ impl Levels {
             .iter()
             .map(|&s| class_of_species[s as usize])
             .collect();
+        // Neighbour lists file grains by the centres of their lists, up to a skin away.
+        let width = scene
+            .numerics
+            .cell_width
+            .max(1.0 + 2.0 * scene.neighbour_skin());
         let grids = if largest.len() == 1 {
-            let mut grid = Grid::new(scene, largest[0] * scene.numerics.cell_width);
+            let mut grid = Grid::new(scene, largest[0] * width);
             grid.fill(positions);
             vec![grid]
         } else {
@@ -346,7 +359,7 @@ impl Levels {
                 .iter()
                 .enumerate()
                 .map(|(l, &d)| {
-                    let mut grid = Grid::new(scene, d * scene.numerics.cell_width);
+                    let mut grid = Grid::new(scene, d * width);
                     grid.fill_members(positions, |i| level[i] as usize == l);
                     grid
                 })
@@ -439,6 +452,8 @@ pub struct Simulation {
     same_instant: u64,
     queue: EventQueue,
     levels: Levels,
+    /// Neighbour lists, where the scene asks for them instead of the cells' 27-cell walk.
+    lists: Option<NeighbourLists>,
     /// Current time, counted from `epoch`.
     now: f64,
     /// Absolute time of the local origin (whole drive periods).
@@ -571,6 +586,7 @@ impl Simulation {
             same_instant: 0,
             queue: EventQueue::new(n),
             levels,
+            lists: None,
             now: 0.0,
             epoch: 0.0,
             epoch_cycles: 0.0,
@@ -615,6 +631,9 @@ impl Simulation {
         if sim.protects() {
             sim.grains.last_collision = vec![f64::NEG_INFINITY; n];
         }
+        if sim.scene.neighbour_skin() > 0.0 {
+            sim.build_lists();
+        }
         sim.update_rest_speed();
         sim.plan_next_change();
         sim.dispatch(|s| s.predict_all());
@@ -627,6 +646,41 @@ impl Simulation {
     /// a tenth at 10⁴ grains).
     fn outgrows_core_cache(&self) -> bool {
         self.bytes_per_grain() * self.n() as f64 >= PREFETCH_FROM_BYTES
+    }
+
+    /// Every grain's neighbour list, centred where it stands (validation has made sure the
+    /// box is periodic, with one grid of at least three cells along each axis, each a list
+    /// reach wide).
+    fn build_lists(&mut self) {
+        let n = self.n();
+        let sigma = self.scene.max_diameter();
+        let skin = self.scene.neighbour_skin() * sigma;
+        let reach = sigma + 2.0 * skin;
+        let volume: f64 = self.size.x * self.size.y * self.size.z;
+        let filled: f64 = self
+            .grains
+            .flight
+            .iter()
+            .map(|f| 4.0 / 3.0 * std::f64::consts::PI * f.radius.powi(3))
+            .sum();
+        let capacity = NeighbourLists::capacity_for(filled / volume, reach / sigma);
+        let centres = self.grains.flight.iter().map(|f| f.position).collect();
+        let mut lists = NeighbourLists::new(skin, reach, self.size, centres, capacity);
+        let grid = &self.levels.grids[0];
+        for i in 0..n {
+            let c = lists.centre[i];
+            grid.for_each_neighbour(grid.cell_of(i), |j, shift| {
+                if j > i {
+                    list_if_near(&mut lists, i, c, j, shift);
+                }
+            });
+        }
+        self.lists = Some(lists);
+    }
+
+    /// The skin of the neighbour lists this run uses, in σ (0: it uses cells).
+    pub fn neighbour_skin(&self) -> f64 {
+        self.lists.as_ref().map_or(0.0, |l| l.skin)
     }
 
     /// Whether collapse protection acts in this run: the t_c model with t_c > 0.
@@ -678,7 +732,7 @@ impl Simulation {
         gather(&mut g.level, &old_of_new);
         gather(&mut self.events, &old_of_new);
         for e in &mut self.events {
-            if e.partner < CROSS {
+            if e.partner < REBUILD {
                 e.partner = new_of_old[e.partner as usize];
             }
         }
@@ -688,6 +742,9 @@ impl Simulation {
         }
         for grid in &mut self.levels.grids {
             grid.relabel(&new_of_old);
+        }
+        if let Some(lists) = &mut self.lists {
+            lists.relabel(&old_of_new, &new_of_old);
         }
         self.queue.relabel(&new_of_old);
     }
@@ -1036,6 +1093,7 @@ impl Simulation {
             + size(&self.place_of)
             + self.queue.bytes()
             + cells
+            + self.lists.as_ref().map_or(0, NeighbourLists::bytes)
             + size(&self.kick_order.order);
         total as f64 / self.n() as f64
     }
@@ -1190,6 +1248,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     }
                 }
                 Kind::Cross { axis, upper } => self.cross(i, axis as usize, upper),
+                Kind::Rebuild => self.rebuild(i),
                 Kind::Plate => self.hit_plate(i),
                 Kind::Lid if self.sim.lid_shakes => self.hit_shaking_lid(i),
                 Kind::Lid => self.hit_flat_wall(i, 2, true),
@@ -1378,6 +1437,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
     /// Predicts grain i's earliest event from now and schedules it.
     fn predict(&mut self, i: usize) {
+        if self.sim.lists.is_some() {
+            self.predict_listed(i);
+            return;
+        }
         self.advance_grain(i);
         let sim = &*self.sim;
         let now = sim.now;
@@ -1493,9 +1556,14 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
-        grid.for_each_neighbour_at(k, |j, shift| {
-            self.pair_test(i, p, v, r, j, shift, &mut best);
+        let inside = grid.for_each_neighbour_inside(k, |j| {
+            self.pair_test(i, p, v, r, j, Image::Own, &mut best);
         });
+        if !inside {
+            grid.for_each_neighbour_at(k, |j, shift| {
+                self.pair_test(i, p, v, r, j, Image::Shifted(shift), &mut best);
+            });
+        }
         if sim.levels.grids.len() > 1 {
             let (lo, hi) = grid.bounds(cell);
             for (l, other) in sim.levels.grids.iter().enumerate() {
@@ -1505,7 +1573,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                         lo.map(|x| x - reach),
                         hi.map(|x| x + reach),
                         |j, shift| {
-                            self.pair_test(i, p, v, r, j, shift, &mut best);
+                            self.pair_test(i, p, v, r, j, Image::Shifted(shift), &mut best);
                         },
                     );
                 }
@@ -1540,7 +1608,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 
     /// Grain i (at p with velocity v and radius r, now) against neighbour j seen at the periodic
-    /// image offset `shift`: keeps their contact in `best` if it comes before `best` and before
+    /// image `image`: keeps their contact in `best` if it comes before `best` and before
     /// j's own next event. Inlined into the neighbour loops, which call it ~20 times a prediction.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
@@ -1551,7 +1619,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         v: DVec3,
         r: f64,
         j: usize,
-        shift: DVec3,
+        image: Image,
         best: &mut Event,
     ) {
         let sim = &*self.sim;
@@ -1561,7 +1629,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             return;
         }
         let (pj, vj) = self.state_now(j);
-        let dr = p - (pj + shift);
+        let dr = match image {
+            Image::Own => p - pj,
+            Image::Shifted(shift) => p - (pj + shift),
+        };
         let dv = v - vj;
         let b = dr.dot(dv);
         if b >= 0.0 {
@@ -1593,6 +1664,67 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 },
             };
         }
+    }
+
+    /// [`predict`](Self::predict) with neighbour lists: the skin and the listed grains.
+    fn predict_listed(&mut self, i: usize) {
+        self.advance_grain(i);
+        let sim = &*self.sim;
+        let lists = sim.lists.as_ref().expect("predicting from lists");
+        let Flight {
+            position: p,
+            velocity: v,
+            radius: r,
+            ..
+        } = sim.grains.flight[i];
+        let mut best = Event {
+            time: sim.now + leave_skin(p - lists.centre[i], v, lists.skin),
+            kind: Kind::Rebuild,
+        };
+        for &entry in lists.of(i) {
+            let (j, code) = split(entry);
+            let image = if code == OWN_IMAGE {
+                Image::Own
+            } else {
+                Image::Shifted(lists.shift[code])
+            };
+            self.pair_test(i, p, v, r, j, image, &mut best);
+        }
+        self.sim.events[i] = best.into();
+        self.sim.queue.schedule(i, best.time);
+    }
+
+    /// Grain i has left its skin: its list is built again around where it is now (wrapped into
+    /// the box), from the cells around its new centre, and each grain it joins or leaves has
+    /// it added to or taken off its own list.
+    fn rebuild(&mut self, i: usize) {
+        self.advance_grain(i);
+        let sim = &mut *self.sim;
+        sim.counters.list_rebuilds += 1;
+        let size = sim.size;
+        let f = &mut sim.grains.flight[i];
+        for a in 0..3 {
+            if f.position[a] < 0.0 {
+                f.position[a] += size[a];
+            } else if f.position[a] >= size[a] {
+                f.position[a] -= size[a];
+            }
+        }
+        let p = f.position;
+        let lists = sim.lists.as_mut().expect("rebuilding a list");
+        lists.detach(i);
+        lists.centre[i] = p;
+        let grid = &mut sim.levels.grids[0];
+        let cell = grid.locate(p);
+        if cell != grid.cell_of(i) {
+            grid.move_to(i, cell);
+        }
+        grid.for_each_neighbour(cell, |j, shift| {
+            if j != i {
+                list_if_near(lists, i, p, j, shift);
+            }
+        });
+        self.predict_listed(i);
     }
 
     fn cross(&mut self, i: usize, a: usize, upper: bool) {
@@ -1866,6 +1998,29 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 /// Time to leave the slab [lo, hi] for a point at x moving at v with acceleration −accel, and
 /// whether it leaves through the top. A point on the wrong side by round-off leaves at once
 /// only if it is moving out; one that has just come in stays.
+/// Where a grain's neighbour is to be found, as the pair test adds it.
+#[derive(Clone, Copy)]
+enum Image {
+    /// At its own position (a cell inside the grid).
+    Own,
+    /// At its position plus a periodic shift (across a periodic boundary).
+    Shifted(DVec3),
+}
+
+/// Puts grains i (centred at c) and j, seen at j's centre plus `shift`, on each other's lists
+/// if their centres are within the lists' reach.
+#[inline]
+fn list_if_near(lists: &mut NeighbourLists, i: usize, c: DVec3, j: usize, shift: DVec3) {
+    let reach = lists.reach;
+    if (c - (lists.centre[j] + shift)).length_squared() < reach * reach {
+        // A cell's shift is 0 or one period either way along each axis.
+        let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+        let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
+        lists.push(i, j, code);
+        lists.push(j, i, 26 - code);
+    }
+}
+
 #[inline]
 fn leave_slab(x: f64, v: f64, accel: f64, lo: f64, hi: f64) -> Option<(f64, bool)> {
     if accel == 0.0 {

@@ -17,6 +17,7 @@ pub mod collision;
 pub mod engine;
 pub mod error;
 pub mod memory;
+pub mod neighbours;
 pub mod observables;
 pub mod packing;
 pub mod plate;

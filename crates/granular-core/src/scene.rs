@@ -227,6 +227,14 @@ pub struct Numerics {
     /// changes the speed of large runs, never the trajectory.
     #[serde(default = "default_sort_interval")]
     pub sort_interval: f64,
+    /// Neighbour lists instead of testing the 27 cells around a grain, when above 0: how far a
+    /// grain may move from where its list was built before it is built again, in largest
+    /// diameters (wider skins mean longer lists built less often); 0 for cells. Only for a
+    /// periodic box whose grains are within a factor 2 in size; the physics is the same, the
+    /// trajectory differs by round-off. None (the default) chooses, see
+    /// [`Scene::neighbour_skin`].
+    #[serde(default)]
+    pub neighbour_skin: Option<f64>,
 }
 
 fn unit_width() -> f64 {
@@ -250,6 +258,7 @@ impl Default for Numerics {
             cell_width: 1.0,
             root_tolerance: DEFAULT_ROOT_TOLERANCE,
             sort_interval: default_sort_interval(),
+            neighbour_skin: None,
         }
     }
 }
@@ -543,6 +552,9 @@ impl Scene {
             0.0,
             1e9,
         )?;
+        if let Some(skin) = self.numerics.neighbour_skin {
+            check_range("numerics.neighbour_skin", skin, 0.0, 1.0)?;
+        }
         let sigma_max = self.max_diameter();
         let names = [
             "container.size[0]",
@@ -652,7 +664,88 @@ impl Scene {
                 }
             }
         }
+        self.validate_neighbour_lists()?;
         self.validate_grains()
+    }
+
+    /// Neighbour lists take a periodic box, grains of one size class (within a factor 2, as
+    /// the cells of one grid) and every side long enough for three cells a list reach
+    /// σ_max(1 + 2·skin) wide, so that each cell around a grain is a different image.
+    fn validate_neighbour_lists(&self) -> Result<()> {
+        match self.numerics.neighbour_skin {
+            Some(skin) if skin > 0.0 => match self.neighbour_lists_refused(skin) {
+                Some(why) => Err(Error::invalid("numerics.neighbour_skin", skin, why)),
+                None => Ok(()),
+            },
+            _ => Ok(()),
+        }
+    }
+
+    /// The skin of the neighbour lists the engine uses, in largest diameters, 0 for cells:
+    /// the one asked for, or else 0.25 where lists fit and the packing fraction is 1/3 or
+    /// more, cells otherwise. Measured on elastic gases of 10 976 grains, lists at that skin
+    /// beat cells from φ ≈ 0.33 on (by half at φ = 0.45) and lose a little below, where
+    /// grains leave their skins after a collision or two.
+    pub fn neighbour_skin(&self) -> f64 {
+        const AUTO_SKIN: f64 = 0.25;
+        self.numerics.neighbour_skin.unwrap_or_else(|| {
+            let dense = self.packing_fraction() >= 1.0 / 3.0;
+            if dense && self.neighbour_lists_refused(AUTO_SKIN).is_none() {
+                AUTO_SKIN
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// Volume of the grains over the container's.
+    pub fn packing_fraction(&self) -> f64 {
+        let grains: f64 = self
+            .grains
+            .species
+            .iter()
+            .map(|&s| self.species[s as usize].diameter.powi(3))
+            .sum::<f64>()
+            * std::f64::consts::PI
+            / 6.0;
+        let c = &self.container;
+        let area = if c.is_cylinder() {
+            std::f64::consts::PI / 4.0 * c.size[0] * c.size[0]
+        } else {
+            c.size[0] * c.size[1]
+        };
+        grains / (area * c.size[2])
+    }
+
+    /// Why neighbour lists with this skin do not fit the scene, if they do not.
+    fn neighbour_lists_refused(&self, skin: f64) -> Option<String> {
+        let c = &self.container;
+        let why = if c.x != Side::Periodic || c.y != Side::Periodic || c.z != Vertical::Periodic {
+            Some("neighbour lists need a box periodic along x, y and z".to_string())
+        } else if c.is_cylinder() {
+            Some("neighbour lists need a box, not a cylinder".to_string())
+        } else {
+            let smallest = self
+                .species
+                .iter()
+                .map(|s| s.diameter)
+                .fold(f64::INFINITY, f64::min);
+            let largest = self.max_diameter();
+            let shortest = c.size.iter().copied().fold(f64::INFINITY, f64::min);
+            let needed = 3.0 * largest * (1.0 + 2.0 * skin);
+            if largest > 2.0 * smallest {
+                Some(format!(
+                    "neighbour lists need diameters within a factor 2 (here {smallest} to {largest}); use cells (0)"
+                ))
+            } else if shortest < needed {
+                Some(format!(
+                    "neighbour lists with this skin need every side at least {needed} long (the shortest is {shortest}); use a smaller skin or cells (0)"
+                ))
+            } else {
+                None
+            }
+        };
+        why
     }
 
     fn validate_schedule(&self) -> Result<()> {

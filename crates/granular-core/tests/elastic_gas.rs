@@ -23,6 +23,7 @@ struct Measured {
 /// and the compressibility factor with their standard errors over blocks.
 fn measure(n: usize, phi: f64, seed: u64, warmup: f64, block_time: f64, blocks: usize) -> Measured {
     let mut sim = Simulation::new(presets::elastic_gas(n, phi, seed).unwrap()).unwrap();
+    println!("neighbour skin {} (0: cells)", sim.neighbour_skin());
     sim.advance(warmup, u64::MAX).unwrap();
     let volume = sim.scene().container.size.iter().product::<f64>();
     // Zero total momentum: 3(N − 1)/2 T = kinetic energy.
@@ -128,6 +129,12 @@ fn collision_rate_and_pressure_match_enskog_carnahan_starling_at_phi_0_1() {
 #[test]
 fn collision_rate_and_pressure_match_enskog_carnahan_starling_at_phi_0_3() {
     check_against_theory(0.3);
+}
+
+/// At φ = 0.45 the engine runs on neighbour lists by default.
+#[test]
+fn collision_rate_and_pressure_match_enskog_carnahan_starling_at_phi_0_45() {
+    check_against_theory(0.45);
 }
 
 #[test]

@@ -67,9 +67,9 @@ fn gases_larger_than_a_core_cache_keep_their_trajectories() {
 }
 
 /// Sorting grains in memory by cell changes where their state is stored, never the run: with
-/// sorts every third of an event per grain, never, or at the default interval, a heated gas
-/// (kicks pick grains by id), a mixture of size ratio 4 (two grids) and a rough layer come out
-/// bit for bit the same.
+/// sorts every third of an event per grain, never, or at the default interval, heated gases
+/// (kicks pick grains by id), dense gases on neighbour lists, and a rough layer mixed at size
+/// ratio 4 (two grids) come out bit for bit the same.
 #[test]
 fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
     let glass = Species {
@@ -86,7 +86,13 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
         ..VibratedLayer::default()
     })
     .unwrap();
-    for scene in [heated_gas(1000, 0.1, 0.5, 3).unwrap(), mixture] {
+    // The dense gases run on neighbour lists, whose rows are renamed with the grains.
+    for scene in [
+        heated_gas(1000, 0.1, 0.5, 3).unwrap(),
+        heated_gas(1000, 0.4, 0.5, 3).unwrap(),
+        elastic_gas(1000, 0.45, 3).unwrap(),
+        mixture,
+    ] {
         let prints: Vec<u64> = [0.0, 0.3, 20.0]
             .iter()
             .map(|&interval| {

@@ -514,18 +514,23 @@ impl PyScene {
     }
 
     /// The same scene with the numerical settings changed where given.
-    #[pyo3(signature = (cell_width=None, root_tolerance=None, sort_interval=None))]
+    /// `neighbour_skin`: None keeps it, NaN asks for the automatic choice, a number sets it.
+    #[pyo3(signature = (cell_width=None, root_tolerance=None, sort_interval=None, neighbour_skin=None))]
     fn with_numerics(
         &self,
         cell_width: Option<f64>,
         root_tolerance: Option<f64>,
         sort_interval: Option<f64>,
+        neighbour_skin: Option<f64>,
     ) -> PyResult<Self> {
         let mut scene = self.inner.clone();
         let n = &mut scene.numerics;
         n.cell_width = cell_width.unwrap_or(n.cell_width);
         n.root_tolerance = root_tolerance.unwrap_or(n.root_tolerance);
         n.sort_interval = sort_interval.unwrap_or(n.sort_interval);
+        if let Some(skin) = neighbour_skin {
+            n.neighbour_skin = (!skin.is_nan()).then_some(skin);
+        }
         validated(scene)
     }
 
@@ -738,7 +743,8 @@ impl PyScene {
         Ok(d)
     }
 
-    /// Numerical settings as a dict of cell_width, root_tolerance and sort_interval.
+    /// Numerical settings as a dict of cell_width, root_tolerance, sort_interval and
+    /// neighbour_skin (None: chosen by the engine).
     #[getter]
     fn numerics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let n = &self.inner.numerics;
@@ -746,6 +752,7 @@ impl PyScene {
         d.set_item("cell_width", n.cell_width)?;
         d.set_item("root_tolerance", n.root_tolerance)?;
         d.set_item("sort_interval", n.sort_interval)?;
+        d.set_item("neighbour_skin", n.neighbour_skin)?;
         Ok(d)
     }
 
@@ -947,6 +954,7 @@ impl PySimulation {
             plate_collisions,
             wall_collisions,
             cell_crossings,
+            list_rebuilds,
             stale_events,
             protected_collisions,
             resting_lifts,
@@ -959,6 +967,7 @@ impl PySimulation {
         d.set_item("plate_collisions", plate_collisions)?;
         d.set_item("wall_collisions", wall_collisions)?;
         d.set_item("cell_crossings", cell_crossings)?;
+        d.set_item("list_rebuilds", list_rebuilds)?;
         d.set_item("stale_events", stale_events)?;
         d.set_item("protected_collisions", protected_collisions)?;
         d.set_item("resting_lifts", resting_lifts)?;
@@ -1003,6 +1012,12 @@ impl PySimulation {
     #[getter]
     fn bytes_per_grain(&self) -> f64 {
         self.inner.bytes_per_grain()
+    }
+
+    /// Skin of the neighbour lists in use (σ), 0 when the run uses cells.
+    #[getter]
+    fn neighbour_skin(&self) -> f64 {
+        self.inner.neighbour_skin()
     }
 
     /// Largest overlap of two grains now (σ) and the pair.

@@ -36,7 +36,7 @@ const MAGIC: [u8; 8] = *b"GRANCKPT";
 
 /// Version of the layout and of the serialised state; a file of another version is refused.
 /// It changes whenever a stored type does.
-const FORMAT_VERSION: u32 = 3;
+const FORMAT_VERSION: u32 = 4;
 
 const HEADER: usize = 44;
 
@@ -143,6 +143,9 @@ impl Simulation {
         for (l, grid) in levels.grids.iter().enumerate() {
             grid.check(n, |i| g.level[i] as usize == l)?;
         }
+        if let Some(lists) = &self.lists {
+            lists.check(n)?;
+        }
         for (i, packed) in self.events.iter().enumerate() {
             let e = packed.event();
             // A tag or word that no event packs to is as wrong as an event that does not fit.
@@ -154,7 +157,8 @@ impl Simulation {
                     Kind::Lid => self.lid.is_some() && (self.plate.is_some() || !self.lid_shakes),
                     Kind::Wall { axis, .. } => axis < 2,
                     Kind::Cylinder => self.cylinder.is_some(),
-                    Kind::Cross { axis, .. } => axis < 3,
+                    Kind::Cross { axis, .. } => axis < 3 && self.lists.is_none(),
+                    Kind::Rebuild => self.lists.is_some(),
                 };
             if !fits || e.time.is_nan() {
                 return Err(format!("grain {i}'s next event does not fit the scene"));

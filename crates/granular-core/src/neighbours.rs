@@ -1,0 +1,287 @@
+//! Neighbour lists (Verlet lists with a skin), the alternative to testing a grain against the
+//! 27 cells around it: each grain keeps the grains whose list centres are within σ_max + 2·skin
+//! of its own, its centre being where it stood when its list was last built. Until it has
+//! moved `skin` from that centre, no grain outside its list can touch it: two grains each
+//! within `skin` of their centres are at least |c_i − c_j| − 2·skin apart. Leaving the skin is
+//! an event of its own, at which the list is built again from the cells (which file grains by
+//! centre and are at least one list reach wide).
+//!
+//! Used for periodic boxes of at least three cells along every axis. Each entry carries the
+//! periodic image its neighbour is seen at, fixed when the entry is made: a grain is wrapped
+//! back into the box only when its own list is built again, and then every entry naming it is
+//! made anew.
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// An entry's low bits name the neighbour's place, its top bits its periodic image.
+const PLACE_BITS: u32 = 27;
+const PLACE_MASK: u32 = (1 << PLACE_BITS) - 1;
+const _: () = assert!(crate::scene::MAX_GRAINS <= PLACE_MASK as usize);
+
+/// The image code of a neighbour seen at its own position.
+pub const OWN_IMAGE: usize = 13;
+
+/// One neighbour on a list: its place and the periodic image (a code 0..27 of the shift,
+/// one of −L, 0, +L along each axis) its position is seen at.
+#[inline(always)]
+pub fn split(entry: u32) -> (usize, usize) {
+    (
+        (entry & PLACE_MASK) as usize,
+        (entry >> PLACE_BITS) as usize,
+    )
+}
+
+/// The image code of a shift of `steps` periods (each −1, 0 or 1) along the three axes.
+#[inline]
+pub fn image_code(steps: [i32; 3]) -> usize {
+    ((steps[0] + 1) + 3 * (steps[1] + 1) + 9 * (steps[2] + 1)) as usize
+}
+
+/// Every grain's neighbours, in rows of `capacity` entries (places in storage order, with
+/// the image each is seen at).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NeighbourLists {
+    /// How far a grain may move from its centre before its list is built again, in σ.
+    pub skin: f64,
+    /// Centres closer than this are listed: the largest diameter and two skins.
+    pub reach: f64,
+    /// The shift of each image code.
+    pub shift: [DVec3; 27],
+    capacity: usize,
+    len: Vec<u32>,
+    entries: Vec<u32>,
+    /// Where each grain stood when its list was built.
+    pub centre: Vec<DVec3>,
+}
+
+impl NeighbourLists {
+    /// Empty lists for grains centred at `centres` in a periodic box of `size`, room for
+    /// `capacity` neighbours each.
+    pub fn new(
+        skin: f64,
+        reach: f64,
+        size: DVec3,
+        centres: Vec<DVec3>,
+        capacity: usize,
+    ) -> NeighbourLists {
+        let n = centres.len();
+        let capacity = capacity.max(4);
+        let mut shift = [DVec3::ZERO; 27];
+        for (code, s) in shift.iter_mut().enumerate() {
+            let step = |k: usize| (k % 3) as f64 - 1.0;
+            *s = DVec3::new(step(code), step(code / 3), step(code / 9)) * size;
+        }
+        NeighbourLists {
+            skin,
+            reach,
+            shift,
+            capacity,
+            len: vec![0; n],
+            entries: vec![0; n * capacity],
+            centre: centres,
+        }
+    }
+
+    /// The neighbours of the grain at place i, as entries for [`split`].
+    #[inline(always)]
+    pub fn of(&self, i: usize) -> &[u32] {
+        let start = i * self.capacity;
+        &self.entries[start..start + self.len[i] as usize]
+    }
+
+    /// Lists j, seen at image `code`, among i's neighbours, making every row longer if i's is
+    /// full.
+    pub fn push(&mut self, i: usize, j: usize, code: usize) {
+        if self.len[i] as usize == self.capacity {
+            self.widen();
+        }
+        self.entries[i * self.capacity + self.len[i] as usize] =
+            j as u32 | (code as u32) << PLACE_BITS;
+        self.len[i] += 1;
+    }
+
+    /// Takes j off i's list (the last neighbour takes its slot).
+    pub fn remove(&mut self, i: usize, j: usize) {
+        let start = i * self.capacity;
+        let len = self.len[i] as usize;
+        let row = &mut self.entries[start..start + len];
+        if let Some(k) = row.iter().position(|&x| (x & PLACE_MASK) as usize == j) {
+            row[k] = row[len - 1];
+            self.len[i] -= 1;
+        }
+    }
+
+    /// Takes i off the list of each of its neighbours, and empties its own.
+    pub fn detach(&mut self, i: usize) {
+        for k in 0..self.len[i] as usize {
+            let (j, _) = split(self.entries[i * self.capacity + k]);
+            self.remove(j, i);
+        }
+        self.len[i] = 0;
+    }
+
+    /// Half again as much room in every row.
+    fn widen(&mut self) {
+        let wider = self.capacity + self.capacity / 2;
+        let mut entries = vec![0; self.len.len() * wider];
+        for (i, &len) in self.len.iter().enumerate() {
+            let len = len as usize;
+            entries[i * wider..i * wider + len]
+                .copy_from_slice(&self.entries[i * self.capacity..i * self.capacity + len]);
+        }
+        self.entries = entries;
+        self.capacity = wider;
+    }
+
+    /// After grains are stored in a new order: row and centre of new place p come from old
+    /// place `old_of_new[p]`, and every neighbour is renamed by `new_of_old`.
+    pub fn relabel(&mut self, old_of_new: &[u32], new_of_old: &[u32]) {
+        let cap = self.capacity;
+        let mut entries = vec![0; self.entries.len()];
+        for (new, &old) in old_of_new.iter().enumerate() {
+            let old = old as usize;
+            let len = self.len[old] as usize;
+            for (slot, &e) in entries[new * cap..new * cap + len]
+                .iter_mut()
+                .zip(&self.entries[old * cap..old * cap + len])
+            {
+                *slot = new_of_old[(e & PLACE_MASK) as usize] | (e & !PLACE_MASK);
+            }
+        }
+        self.entries = entries;
+        self.len = old_of_new
+            .iter()
+            .map(|&old| self.len[old as usize])
+            .collect();
+        self.centre = old_of_new
+            .iter()
+            .map(|&old| self.centre[old as usize])
+            .collect();
+    }
+
+    /// That the lists fit `n` grains: a row and a centre each, every neighbour another grain,
+    /// each listed by the grains it lists (for a checkpoint read back).
+    pub fn check(&self, n: usize) -> Result<(), String> {
+        if self.len.len() != n
+            || self.centre.len() != n
+            || self.entries.len() != n * self.capacity
+            || self.len.iter().any(|&l| l as usize > self.capacity)
+        {
+            return Err("neighbour lists do not fit the grains".into());
+        }
+        for i in 0..n {
+            for &e in self.of(i) {
+                let (j, code) = split(e);
+                // j lists i at the opposite image.
+                let back = (i as u32) | ((26 - code as u32) << PLACE_BITS);
+                if j >= n || j == i || code >= 27 || !self.of(j).contains(&back) {
+                    return Err(format!("grain {i}'s neighbour list is broken"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Bytes held: the rows, their lengths and the centres.
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of_val(self.entries.as_slice())
+            + std::mem::size_of_val(self.len.as_slice())
+            + std::mem::size_of_val(self.centre.as_slice())
+    }
+
+    /// Room per row, for a fluid at `packing_fraction` listing centres within `reach` (in σ
+    /// of the grains' diameter): the mean count with room for its fluctuations.
+    pub fn capacity_for(packing_fraction: f64, reach: f64) -> usize {
+        let density = 6.0 * packing_fraction / std::f64::consts::PI;
+        let mean = density * 4.0 / 3.0 * std::f64::consts::PI * reach.powi(3);
+        (1.5 * mean + 4.0 * mean.sqrt() + 4.0).ceil() as usize
+    }
+}
+
+/// Time from now at which a grain at offset `from` from its centre, moving at `v`, is `skin`
+/// away from it (+∞ at rest). A grain already at or past the skin (by round-off) leaves now.
+#[inline]
+pub fn leave_skin(from: DVec3, v: DVec3, skin: f64) -> f64 {
+    let a = v.length_squared();
+    if a == 0.0 {
+        return f64::INFINITY;
+    }
+    let b = from.dot(v);
+    let c = from.length_squared() - skin * skin;
+    if c >= 0.0 {
+        return 0.0;
+    }
+    // The positive root of a t² + 2b t + c, c < 0, in the form that does not cancel.
+    let disc = (b * b - a * c).sqrt();
+    if b <= 0.0 {
+        (disc - b) / a
+    } else {
+        -c / (disc + b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grain_leaves_its_skin_where_the_line_meets_the_sphere() {
+        let (from, v, skin) = (
+            DVec3::new(0.03, -0.02, 0.01),
+            DVec3::new(0.5, 1.0, -2.0),
+            0.2,
+        );
+        for (from, v) in [(from, v), (from, -v), (DVec3::ZERO, v)] {
+            let t = leave_skin(from, v, skin);
+            assert!(t > 0.0);
+            let reached = (from + v * t).length();
+            assert!((reached - skin).abs() < 1e-15, "{reached}");
+        }
+        assert_eq!(leave_skin(from, DVec3::ZERO, skin), f64::INFINITY);
+        assert_eq!(leave_skin(DVec3::new(0.2, 0.0, 0.0), v, skin), 0.0);
+    }
+
+    #[test]
+    fn rows_grow_keep_their_neighbours_and_follow_a_relabelling() {
+        let mut lists = NeighbourLists::new(0.1, 1.2, DVec3::splat(10.0), vec![DVec3::ZERO; 10], 4);
+        let (own, right, left) = (OWN_IMAGE, image_code([1, 0, 0]), image_code([-1, 0, 0]));
+        for j in 1..10 {
+            lists.push(0, j, own);
+            lists.push(j, 0, own);
+        }
+        lists.push(2, 7, right);
+        lists.push(7, 2, left);
+        assert_eq!(lists.check(10), Ok(()));
+        assert_eq!(lists.shift[right], DVec3::new(10.0, 0.0, 0.0));
+        assert_eq!(lists.shift[own], DVec3::ZERO);
+        lists.remove(0, 3);
+        lists.remove(3, 0);
+        let mut row: Vec<usize> = lists.of(0).iter().map(|&e| split(e).0).collect();
+        row.sort_unstable();
+        assert_eq!(row, [1, 2, 4, 5, 6, 7, 8, 9]);
+        assert_eq!(
+            lists.of(2).iter().map(|&e| split(e)).collect::<Vec<_>>(),
+            [(0, own), (7, right)]
+        );
+        assert!(lists.of(3).is_empty());
+        // Places 0 and 2 swap.
+        let swap: Vec<u32> = [2, 1, 0, 3, 4, 5, 6, 7, 8, 9].into();
+        lists.relabel(&swap, &swap);
+        assert_eq!(lists.check(10), Ok(()));
+        assert_eq!(
+            lists.of(0).iter().map(|&e| split(e)).collect::<Vec<_>>(),
+            [(2, own), (7, right)]
+        );
+        assert_eq!(lists.of(2).len(), 8);
+        lists.detach(2);
+        assert!(lists.of(2).is_empty());
+        assert_eq!(
+            lists.of(0).iter().map(|&e| split(e)).collect::<Vec<_>>(),
+            [(7, right)]
+        );
+        assert!((1..10).all(|k| lists.of(k).iter().all(|&e| split(e).0 != 2)));
+        lists.push(7, 0, own);
+        assert!(lists.check(10).is_err());
+    }
+}

@@ -1,0 +1,142 @@
+//! Neighbour lists against cells. The two find the same collisions by different arithmetic
+//! (a crossing and a list rebuild each bring a grain's stored position up to date, at
+//! different moments), so trajectories agree to round-off at first and then part as round-off
+//! grows in a chaotic gas: the first collisions must be the same pairs at the same times, and
+//! the physics afterwards must hold on its own (the equation of state in `elastic_gas.rs`,
+//! conservation here).
+
+use granular_core::presets::{elastic_gas, heated_gas};
+use granular_core::{Error, Scene, Simulation};
+
+fn with_skin(mut scene: Scene, skin: f64) -> Scene {
+    scene.numerics.neighbour_skin = Some(skin);
+    scene
+}
+
+/// The first `count` pair collisions: grain ids and times.
+fn first_collisions(scene: Scene, count: usize) -> (Vec<(u32, u32, f64)>, Simulation) {
+    let mut sim = Simulation::new(scene).unwrap();
+    sim.record_collisions(0.0, f64::INFINITY, count).unwrap();
+    while (sim.counters().pair_collisions as usize) < count {
+        sim.advance(f64::INFINITY, 10_000).unwrap();
+    }
+    let (records, _) = sim.take_collision_records();
+    let pairs = records
+        .iter()
+        .map(|r| (r.first.min(r.second), r.first.max(r.second), r.time))
+        .collect();
+    (pairs, sim)
+}
+
+#[test]
+fn lists_and_cells_find_the_same_first_collisions() {
+    // Half a collision per grain, in a dense elastic gas and a heated one (kicks change
+    // velocities between collisions).
+    for scene in [
+        elastic_gas(2000, 0.45, 5).unwrap(),
+        heated_gas(2000, 0.4, 0.5, 6).unwrap(),
+    ] {
+        let (cells, c) = first_collisions(with_skin(scene.clone(), 0.0), 1000);
+        for skin in [0.1, 0.25, 0.5] {
+            let (lists, l) = first_collisions(with_skin(scene.clone(), skin), 1000);
+            assert_eq!(c.neighbour_skin(), 0.0);
+            assert!(l.neighbour_skin() > 0.0 && l.counters().list_rebuilds > 0);
+            assert_eq!(l.counters().cell_crossings, 0);
+            for (k, (a, b)) in cells.iter().zip(&lists).enumerate() {
+                assert_eq!((a.0, a.1), (b.0, b.1), "collision {k} at skin {skin}");
+                assert!((a.2 - b.2).abs() <= 1e-9 * a.2.max(1.0), "{a:?} {b:?}");
+            }
+        }
+    }
+}
+
+/// Energy and momentum conserved to round-off over a hundred collisions per grain, no grain
+/// ever inside another and every grain reported inside the box, at skins from 0.05 to 0.6
+/// and densities up to φ = 0.55.
+#[test]
+fn a_dense_gas_on_lists_conserves_energy_and_momentum_and_never_overlaps() {
+    for (phi, skin) in [(0.35, 0.05), (0.45, 0.25), (0.55, 0.6)] {
+        let n = 2000;
+        let mut sim = Simulation::new(with_skin(elastic_gas(n, phi, 3).unwrap(), skin)).unwrap();
+        let e0 = sim.kinetic_energy().0;
+        let mut t = 0.0;
+        while 2.0 * sim.counters().pair_collisions as f64 / (n as f64) < 100.0 {
+            t += 0.5;
+            sim.advance(t, u64::MAX).unwrap();
+        }
+        let drift = (sim.kinetic_energy().0 - e0).abs() / e0;
+        let p = sim.momentum().length();
+        let overlap = sim.largest_overlap().0;
+        println!(
+            "phi {phi}, skin {skin}: drift {drift:.2e}, |p| {p:.2e}, overlap {overlap:.2e}, {:?}",
+            sim.counters()
+        );
+        assert!(drift <= 1e-10, "energy drift {drift:e}");
+        assert!(p <= 1e-9 * (n as f64), "momentum {p:e}");
+        assert!(overlap < 1e-9 && sim.diagnostics().largest_pair_overlap < 1e-9);
+        for i in 0..n {
+            let x = sim.position(i);
+            assert!(x
+                .to_array()
+                .iter()
+                .zip(sim.scene().container.size)
+                .all(|(&x, l)| (0.0..l).contains(&x)));
+        }
+    }
+}
+
+#[test]
+fn the_default_uses_lists_in_dense_periodic_gases_and_cells_elsewhere() {
+    let dense = Simulation::new(elastic_gas(500, 0.45, 1).unwrap()).unwrap();
+    assert_eq!(dense.neighbour_skin(), 0.25);
+    let fluid = Simulation::new(elastic_gas(500, 0.3, 1).unwrap()).unwrap();
+    assert_eq!(fluid.neighbour_skin(), 0.0);
+    let dilute = Simulation::new(heated_gas(500, 0.0429, 0.5, 1).unwrap()).unwrap();
+    assert_eq!(dilute.neighbour_skin(), 0.0);
+    // Asked for, the lists are used where they fit at any density.
+    let asked = Simulation::new(with_skin(elastic_gas(500, 0.3, 1).unwrap(), 0.2)).unwrap();
+    assert_eq!(asked.neighbour_skin(), 0.2);
+}
+
+#[test]
+fn a_checkpoint_of_a_gas_on_lists_goes_on_bit_for_bit() {
+    let dir = std::env::temp_dir().join(format!("granular-lists-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("gas.ckpt");
+    let mut a = Simulation::new(elastic_gas(1000, 0.45, 9).unwrap()).unwrap();
+    a.advance(f64::INFINITY, 30_000).unwrap();
+    a.save(&path).unwrap();
+    let mut b = Simulation::load(&path).unwrap();
+    a.advance(f64::INFINITY, 30_000).unwrap();
+    b.advance(f64::INFINITY, 30_000).unwrap();
+    assert_eq!(a.counters(), b.counters());
+    for i in 0..a.n() {
+        assert_eq!(a.position(i), b.position(i));
+        assert_eq!(a.velocity(i), b.velocity(i));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn refused(scene: Scene) -> String {
+    match Simulation::new(scene) {
+        Err(Error::InvalidParameter { field, value, .. }) => {
+            assert_eq!(field, "numerics.neighbour_skin");
+            value
+        }
+        other => panic!("expected a refusal, got {:?}", other.map(|_| ())),
+    }
+}
+
+#[test]
+fn neighbour_lists_refuse_scenes_they_do_not_fit() {
+    let gas = elastic_gas(500, 0.45, 1).unwrap();
+    assert_eq!(refused(with_skin(gas.clone(), 1.5)), "1.5");
+    assert_eq!(refused(with_skin(gas.clone(), -0.1)), "-0.1");
+    assert_eq!(refused(with_skin(gas.clone(), f64::NAN)), "NaN");
+    // 500 grains at φ = 0.45 make a box of 8.35σ: three cells of 1 + 2·1 do not fit.
+    assert_eq!(refused(with_skin(gas, 1.0)), "1");
+    let layer = granular_core::presets::vibrated_layer(&Default::default()).unwrap();
+    assert_eq!(refused(with_skin(layer.clone(), 0.2)), "0.2");
+    // A layer is left to its cells by default.
+    assert_eq!(Simulation::new(layer).unwrap().neighbour_skin(), 0.0);
+}
