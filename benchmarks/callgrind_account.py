@@ -6,7 +6,7 @@ alone): once with only its warm-up, once with the warm-up and EVENTS more events
 difference, divided by EVENTS, is the cost of an event in the equilibrated run, split by the
 functions the engine spends it in.
 
-    python benchmarks/callgrind_account.py [--events 200000] [--scenes B1,B1-dense,B2,B3]
+    python benchmarks/callgrind_account.py [--events 200000] [--scenes B1,B1-dense,B1-dense-cells,B2,B3]
                                            [--python-layer 1000000]
 
 ``--python-layer EVENTS`` also runs B1 for EVENTS events by ``sim.run(events=...)`` from Python
@@ -33,7 +33,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 SCENES = {
     "B1": ("elastic gas, N = 10 976, φ = 0.30", lambda: gr.Scene.elastic_gas(10976, 0.30, seed=1)),
-    "B1-dense": ("elastic gas, N = 10 976, φ = 0.45", lambda: gr.Scene.elastic_gas(10976, 0.45, seed=1)),
+    "B1-dense": ("elastic gas, N = 10 976, φ = 0.45 (neighbour lists, the default there)",
+                 lambda: gr.Scene.elastic_gas(10976, 0.45, seed=1)),
+    "B1-dense-cells": ("elastic gas, N = 10 976, φ = 0.45, on cells",
+                       lambda: gr.Scene.elastic_gas(10976, 0.45, seed=1).with_numerics(neighbour_skin=0)),
     "B2": ("heated gas e = 0.5, N = 16 000, φ = 0.0429",
            lambda: gr.Scene.heated_gas(16000, 0.0429, 0.5, seed=1)),
     "B3": ("quasi-2d layer, N ≈ 8 900, Γ = 3, f* = 0.3", lambda: gr.Scene.vibrated_layer()),
@@ -42,6 +45,8 @@ SCENES = {
 # (row, pattern of the function whose inclusive count it takes).
 FUNCTIONS = {
     "predict": r"engine\.rs:granular_core::engine::Engine<_,_>::predict \[",
+    # On neighbour lists `predict` hands over to it, and a list rebuild calls it directly.
+    "listed": r"engine\.rs:granular_core::engine::Engine<_,_>::predict_listed \[",
     "schedule": r"EventQueue::schedule \[",
     "open": r"EventQueue::open_next \[",
     "plate": r"PlateMotion::first_contact \[",
@@ -155,15 +160,16 @@ def account(binary: Path, scene: gr.Scene, warmup: int, events: int, work: Path)
     per = {k: (after[k] - before[k]) / events for k in before}
     total = (t1 - t0) / events
     queue = per["schedule"] + per["open"] + per["peek"]
+    prediction = max(per["predict"], per["listed"])
     return [
         ("total", total),
-        ("neighbours: the 27-cell walk and the pair tests (inlined together)",
-         per["predict"] - per["schedule"] - per["plate"] - per["rest"]),
+        ("neighbours: the 27-cell walk or the neighbour list, and the pair tests (inlined together)",
+         prediction - per["schedule"] - per["plate"] - per["rest"]),
         ("event queue (re-scheduling grains, taking the next event)", queue),
         ("plate solver (first root)", per["plate"]),
         ("rest of prediction (leaving the cell, walls, lid)", per["rest"]),
-        ("collision operators, crossings, kicks, event loop",
-         total - per["predict"] - per["open"] - per["peek"] - per["sort"]),
+        ("collision operators, cell crossings or list rebuilds, kicks, event loop",
+         total - prediction - per["open"] - per["peek"] - per["sort"]),
         ("sorting grains in memory", per["sort"]),
     ]
 

@@ -66,6 +66,8 @@ class Tier:
     crossover_velocities: tuple[float, ...]
     root_tolerances: tuple[float, ...]
     cell_widths: tuple[float, ...]
+    #: Neighbour-list skins swept on B1 (0: cells).
+    neighbour_skins: tuple[float, ...]
     #: Timed events of the Python-against-Rust comparison, and how often each side runs.
     overhead_events: int
     overhead_repeats: int
@@ -87,7 +89,7 @@ TIERS = {
         contact_times=(1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3),
         crossover_velocities=(0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
         root_tolerances=(1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4),
-        cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0),
+        cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0), neighbour_skins=(0.0, 0.05, 0.1, 0.15, 0.25, 0.4, 0.6),
         overhead_events=1_000_000, overhead_repeats=10,
     ),
     "quick": Tier(
@@ -96,7 +98,7 @@ TIERS = {
         contact_times=(1e-6, 1e-5, 1e-4, 1e-3),
         crossover_velocities=(0.1, 0.3, 1.0, 3.0),
         root_tolerances=(1e-12, 1e-9, 1e-6, 1e-4),
-        cell_widths=(1.0, 1.5, 2.0, 2.5),
+        cell_widths=(1.0, 1.5, 2.0, 2.5), neighbour_skins=(0.0, 0.1, 0.25, 0.4),
         overhead_events=1_000_000, overhead_repeats=5, b4_side=40.0, b5_length=100.0,
     ),
     # A check that every part of the report runs; its numbers mean nothing.
@@ -105,7 +107,7 @@ TIERS = {
         warmup_collisions=1, heated_warmup_collisions=1, warmup_event_cap=20_000,
         gas_events=20_000, layer_warmup_cycles=0, layer_cycles=1 / 32, readings_per_cycle=32,
         contact_times=(1e-5, 1e-4), crossover_velocities=(1.0, 3.0), root_tolerances=(1e-12, 1e-6),
-        cell_widths=(1.0, 2.0), overhead_events=20_000, overhead_repeats=2, b4_side=40.0, b5_length=100.0,
+        cell_widths=(1.0, 2.0), neighbour_skins=(0.0, 0.25), overhead_events=20_000, overhead_repeats=2, b4_side=40.0, b5_length=100.0,
     ),
 }
 
@@ -189,6 +191,7 @@ def timed_run(sim: gr.Simulation, pieces: int, *, events: int | None = None,
         "plate_collisions": done["plate_collisions"],
         "wall_collisions": done["wall_collisions"],
         "cell_crossings": done["cell_crossings"],
+        "list_rebuilds": done["list_rebuilds"],
         "protected_collisions": done["protected_collisions"],
         "resting_lifts": done["resting_lifts"],
         "events_per_second": done["events"] / seconds,
@@ -235,7 +238,8 @@ def measure_gas(gas: gr.Scene, tier: Tier, **labels) -> tuple[dict, gr.Simulatio
     equilibrate_gas(sim, tier)
     warmup = sim.counters
     result = timed_run(sim, pieces=10, events=tier.gas_events)
-    return {**labels, "n": sim.n, "warmup_events": warmup["events"],
+    return {**labels, "n": sim.n, "neighbour_skin": sim.neighbour_skin, "bytes_per_grain": sim.bytes_per_grain,
+            "warmup_events": warmup["events"],
             "warmup_collisions_per_grain": warmup["pair_collisions"] / sim.n, **result}, sim
 
 
@@ -318,9 +322,9 @@ def layers(tier: Tier) -> list[dict]:
 
 def knobs(tier: Tier) -> dict[str, list[dict]]:
     """One sweep per knob: collapse protection, the e(v_n) crossover and the root tolerance on
-    B3; the cell width on B1 at the reference size."""
+    B3; the cell width (on cells) and the neighbour-list skin on B1 at the reference size."""
     curves: dict[str, list[dict]] = {"contact_time": [], "crossover_velocity": [], "root_tolerance": [],
-                                     "cell_width": []}
+                                     "cell_width": [], "neighbour_skin": []}
     base = b3()
     for tc in tier.contact_times:
         curves["contact_time"].append(show(measure_layer(
@@ -340,9 +344,14 @@ def knobs(tier: Tier) -> dict[str, list[dict]]:
             r["kinetic_deviation"] = r["kinetic_per_grain"] / reference - 1.0
     for phi in (0.30, 0.45):
         for width in tier.cell_widths:
-            record, _ = measure_gas(b1(REFERENCE_N, phi).with_numerics(cell_width=width), tier, scene="B1",
-                                    variant=f"φ={phi:.2f} width={width:g}", packing_fraction=phi, knob=width)
+            record, _ = measure_gas(b1(REFERENCE_N, phi).with_numerics(cell_width=width, neighbour_skin=0),
+                                    tier, scene="B1", variant=f"φ={phi:.2f} width={width:g}",
+                                    packing_fraction=phi, knob=width)
             curves["cell_width"].append(show(record))
+        for skin in tier.neighbour_skins:
+            record, _ = measure_gas(b1(REFERENCE_N, phi).with_numerics(neighbour_skin=skin), tier, scene="B1",
+                                    variant=f"φ={phi:.2f} skin={skin:g}", packing_fraction=phi, knob=skin)
+            curves["neighbour_skin"].append(show(record))
     return curves
 
 
@@ -361,12 +370,13 @@ def memory_probe(kind: str, n: int) -> dict:
     """Runs in a fresh process: the resident memory before the scene is built, after it, and
     after the simulation is built and has run two events per grain (every structure touched)."""
     start, _ = resident_kib()
-    scene = b1(n, 0.30) if kind == "smooth" else rough_layer(n)
+    scene = {"smooth": lambda: b1(n, 0.30), "smooth dense": lambda: b1(n, 0.45),
+             "rough": lambda: rough_layer(n)}[kind]()
     with_scene, _ = resident_kib()
     sim = gr.Simulation(scene)
     sim.run(events=2 * sim.n)
     running, peak = resident_kib()
-    return {"kind": kind, "n": sim.n, "rough": sim.is_rough,
+    return {"kind": kind, "n": sim.n, "rough": sim.is_rough, "neighbour_skin": sim.neighbour_skin,
             "scene_bytes_per_grain": (with_scene - start) * 1024 / sim.n,
             "engine_bytes_per_grain": (running - with_scene) * 1024 / sim.n,
             "peak_bytes_per_grain": (peak - start) * 1024 / sim.n,
@@ -374,9 +384,10 @@ def memory_probe(kind: str, n: int) -> dict:
 
 
 def memory(sizes: tuple[int, ...]) -> list[dict]:
-    """Bytes per grain, each size in its own process, smooth (B1 φ = 0.30) and rough (a B4 layer)."""
+    """Bytes per grain, each size in its own process, smooth (B1 φ = 0.30, on cells), smooth dense
+    (B1 φ = 0.45, on neighbour lists by default) and rough (a B4 layer)."""
     records = []
-    for kind in ("smooth", "rough"):
+    for kind in ("smooth", "smooth dense", "rough"):
         for n in sorted(sizes):
             out = subprocess.run([sys.executable, __file__, "--memory-probe", kind, str(n)],
                                  check=True, capture_output=True, text=True).stdout
@@ -596,28 +607,34 @@ def figures(results: dict, out: Path) -> list[str]:
                 ("kinetic_deviation", f"{deviation}, ref. smallest tolerance")],
                "B3, plate root tolerance", default=results["defaults"]["root_tolerance"], bound=True)
 
-    fig, (speed, error) = plt.subplots(1, 2, figsize=(11, 4.2))
-    rows = curves["cell_width"]
-    for k, phi in enumerate(dict.fromkeys(r["packing_fraction"] for r in rows)):
-        series = [r for r in rows if r["packing_fraction"] == phi]
-        x = [r["knob"] for r in series]
-        speed.plot(x, [r["collisions_per_second"] for r in series], "o-", color=f"C{k}",
-                   label=f"φ={phi:.2f} collisions/s")
-        speed.plot(x, [r["events_per_second"] for r in series], "s--", color=f"C{k}", alpha=0.6,
-                   label=f"φ={phi:.2f} events/s")
-        error.plot(x, [abs(r["energy_drift"]) or np.nan for r in series], "o-", color=f"C{k}",
-                   label=f"φ={phi:.2f} |energy drift|")
-        error.plot(x, [r["largest_pair_overlap"] or np.nan for r in series], "s--", color=f"C{k}", alpha=0.6,
-                   label=f"φ={phi:.2f} largest pair overlap (σ)")
-    speed.set_ylabel("per second of wall time")
-    speed.set_title(f"B1, N = {REFERENCE_N}: speed against cell width")
-    error.set_yscale("log")
-    error.set_title("error (unchanged by construction)")
-    for ax in (speed, error):
-        ax.set_xlabel("cell width (largest diameters)")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-    save(fig, "knob_cell_width.png")
+    def gas_knob(rows: list[dict], name: str, xlabel: str, title: str) -> None:
+        """Speed and error of B1 against a knob of the neighbour search, one curve per density."""
+        fig, (speed, error) = plt.subplots(1, 2, figsize=(11, 4.2))
+        for k, phi in enumerate(dict.fromkeys(r["packing_fraction"] for r in rows)):
+            series = [r for r in rows if r["packing_fraction"] == phi]
+            x = [r["knob"] for r in series]
+            speed.plot(x, [r["collisions_per_second"] for r in series], "o-", color=f"C{k}",
+                       label=f"φ={phi:.2f} collisions/s")
+            speed.plot(x, [r["events_per_second"] for r in series], "s--", color=f"C{k}", alpha=0.6,
+                       label=f"φ={phi:.2f} events/s")
+            error.plot(x, [abs(r["energy_drift"]) or np.nan for r in series], "o-", color=f"C{k}",
+                       label=f"φ={phi:.2f} |energy drift|")
+            error.plot(x, [r["largest_pair_overlap"] or np.nan for r in series], "s--", color=f"C{k}", alpha=0.6,
+                       label=f"φ={phi:.2f} largest pair overlap (σ)")
+        speed.set_ylabel("per second of wall time")
+        speed.set_title(title)
+        error.set_yscale("log")
+        error.set_title("error (round-off either way)")
+        for ax in (speed, error):
+            ax.set_xlabel(xlabel)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
+        save(fig, name)
+
+    gas_knob(curves["cell_width"], "knob_cell_width.png", "cell width (largest diameters)",
+             f"B1, N = {REFERENCE_N}: speed against cell width (cells)")
+    gas_knob(curves["neighbour_skin"], "knob_neighbour_skin.png", "neighbour-list skin (largest diameters; 0: cells)",
+             f"B1, N = {REFERENCE_N}: speed against neighbour-list skin")
     return written
 
 
@@ -636,6 +653,12 @@ def table(header: list[str], rows: list[list]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(g(c) if not isinstance(c, str) else c for c in row) + " |" for row in rows]
     return lines + [""]
+
+
+def search(r: dict) -> str:
+    """How a run found neighbours: cells, or lists and their skin."""
+    skin = r.get("neighbour_skin", 0.0)
+    return f"lists, skin {skin:g}" if skin else "cells"
 
 
 def verdict(ok: bool | None) -> str:
@@ -663,10 +686,11 @@ def targets(results: dict) -> list[list]:
                          f"{g(r['low'])} to {g(r['high'])})", verdict(r["median"] >= 0.8)])
         else:
             rows.append([what, "≥ 0.80", "not measured (needs sizes 1e4 and 1e6)", verdict(None)])
-    for kind, limit in (("smooth", 150), ("rough", 250)):
+    names = {"smooth": "B1 φ=0.30", "smooth dense": "B1 φ=0.45", "rough": "B4 layer"}
+    for kind, limit in (("smooth", 150), ("smooth dense", 150), ("rough", 250)):
         rows_ = [m for m in results["memory"] if m["kind"] == kind]
         m = max(rows_, key=lambda m: m["n"])
-        rows.append([f"bytes per grain, {kind} ({'B1 φ=0.30' if kind == 'smooth' else 'B4 layer'}), N = {m['n']}",
+        rows.append([f"bytes per grain, {kind} ({names[kind]}, {search(m)}), N = {m['n']}",
                      f"≤ {limit}", f"{m['state_bytes_per_grain']:.0f} evolving state "
                      f"({m['engine_bytes_per_grain']:.0f} resident, with the initial scene)",
                      verdict(m["state_bytes_per_grain"] <= limit)])
@@ -694,15 +718,20 @@ def targets(results: dict) -> list[list]:
 def identical_runs(results: dict, label: str) -> list[dict]:
     """Every run of one scene at its defaults, from whichever sections measured it: "B3" (the
     layer section and the default of each B3 knob), or "B1 φ=0.30" and "B1 φ=0.45" at N = 10 976
-    (the gas section and the default cell width)."""
+    (the gas section, and the knob runs that search neighbours as the default does: the default
+    cell width on cells, the default's skin on lists)."""
     defaults, curves = results["defaults"], results["knobs"]
     if label == "B3":
         return [r for r in results["layers"] if r["scene"] == "B3"] + [
             r for key in ("contact_time", "crossover_velocity", "root_tolerance") for r in curves[key]
             if r["knob"] == defaults[key]]
     phi = float(label.split("=")[1])
-    return [r for r in results["gases"] + curves["cell_width"] if r["scene"] == "B1" and r["n"] == REFERENCE_N
-            and r.get("packing_fraction") == phi and r.get("knob", defaults["cell_width"]) == defaults["cell_width"]]
+    at_defaults = [r for r in results["gases"] if r["scene"] == "B1" and r["n"] == REFERENCE_N
+                   and r.get("packing_fraction") == phi]
+    skins = {r["neighbour_skin"] for r in at_defaults}
+    widths = [r for r in curves["cell_width"] if r["knob"] == defaults["cell_width"]]
+    return at_defaults + [r for r in widths + curves["neighbour_skin"]
+                          if r["packing_fraction"] == phi and r["neighbour_skin"] in skins]
 
 
 def fastest(runs: list[dict]) -> dict:
@@ -766,9 +795,9 @@ def write_report(results: dict, out: Path) -> None:
     rows = results["gases"] + results["layers"]
     main = [r for r in rows if r["scene"] in ("B3", "B4", "B5")
             or r["n"] in (REFERENCE_N, max(results["sizes"]))]
-    lines += table(["scene", "", "N", "events/s", "pair collisions/s", "µs per collision", "cycles/hour",
-                    "CPU share"],
-                   [[r["scene"], r["variant"], r["n"], r["events_per_second"], r["collisions_per_second"],
+    lines += table(["scene", "", "N", "neighbours", "events/s", "pair collisions/s", "µs per collision",
+                    "cycles/hour", "CPU share"],
+                   [[r["scene"], r["variant"], r["n"], search(r), r["events_per_second"], r["collisions_per_second"],
                      r["seconds_per_collision"] * 1e6, r.get("cycles_per_hour"), f"{r['cpu_share']:.2f}"]
                     for r in main])
     lines += ["The error each ran at:", ""]
@@ -793,9 +822,9 @@ def write_report(results: dict, out: Path) -> None:
         lines += table(["scene", "", "collisions/s ratio, median", "lowest", "highest", "pairs"],
                        [[r["scene"], r["variant"], g(r["median"]), g(r["low"]), g(r["high"]), len(r["ratios"])]
                         for r in results["growth"]])
-    lines += table(["scene", "", "N", "events/s", "pair collisions/s", "µs per collision", "energy drift",
-                    "largest pair overlap", "CPU share"],
-                   [[r["scene"], r["variant"], r["n"], r["events_per_second"], r["collisions_per_second"],
+    lines += table(["scene", "", "N", "neighbours", "events/s", "pair collisions/s", "µs per collision",
+                    "energy drift", "largest pair overlap", "CPU share"],
+                   [[r["scene"], r["variant"], r["n"], search(r), r["events_per_second"], r["collisions_per_second"],
                      r["seconds_per_collision"] * 1e6, r["energy_drift"] if r["scene"] == "B1" else None,
                      r["largest_pair_overlap"], f"{r['cpu_share']:.2f}"]
                     for r in sorted(results["gases"], key=lambda r: (r["scene"], r["variant"], r["n"]))])
@@ -809,13 +838,16 @@ def write_report(results: dict, out: Path) -> None:
               "(`sim.bytes_per_grain`: grain arrays, events, queue, cell lists, id maps), which the targets are "
               "set for; the resident growth adds the scene the simulation keeps as it started (`sim.scene`) and "
               "the allocator's rounding. "
-              "Smooth is B1 at φ = 0.30; rough is B4's layer (Γ = 3, f* = 0.27, 6 deep, grains with angular "
+              "Smooth is B1 at φ = 0.30 (on cells), smooth dense B1 at φ = 0.45 (on neighbour lists, which add "
+              "their rows and centres); rough is B4's layer (Γ = 3, f* = 0.27, 6 deep, grains with angular "
               "velocities) on a square plate sized for N.", ""]
-    lines += table(["", "N", "state bytes/grain", "engine bytes/grain", "scene bytes/grain", "peak bytes/grain"],
-                   [[mm["kind"], mm["n"], f"{mm['state_bytes_per_grain']:.0f}", f"{mm['engine_bytes_per_grain']:.0f}",
+    lines += table(["", "N", "neighbours", "state bytes/grain", "engine bytes/grain", "scene bytes/grain",
+                    "peak bytes/grain"],
+                   [[mm["kind"], mm["n"], search(mm), f"{mm['state_bytes_per_grain']:.0f}",
+                     f"{mm['engine_bytes_per_grain']:.0f}",
                      f"{mm['scene_bytes_per_grain']:.0f}", f"{mm['peak_bytes_per_grain']:.0f}"]
                     for mm in results["memory"]])
-    for kind in ("smooth", "rough"):
+    for kind in ("smooth", "smooth dense", "rough"):
         series = sorted((mm for mm in results["memory"] if mm["kind"] == kind), key=lambda mm: mm["n"])
         if len(series) >= 2 and series[-1]["n"] >= 2 * series[-2]["n"]:
             a, b = series[-2], series[-1]
@@ -868,6 +900,22 @@ def write_report(results: dict, out: Path) -> None:
                      r["collisions_per_second"], r["cell_crossings"] / r["pair_collisions"],
                      r["energy_drift"], r["largest_pair_overlap"], f"{r['cpu_share']:.2f}"]
                     for r in curves["cell_width"]])
+    lines += ["### Neighbour-list skin (B1)", "",
+              f"Neighbour lists instead of cells (`scene.with_numerics(neighbour_skin=…)`), on B1 at N = {REFERENCE_N}: "
+              "each grain is tested only against the grains within a diameter and two skins of where its list was "
+              "built, and its list is built again when it has moved a skin; wider skins mean longer lists built "
+              "less often. Skin 0 is cells. By default the engine takes 0.25 in a periodic box at φ ≥ 1/3 and cells "
+              "below. The trajectory differs from the cells' by round-off only (the same collisions are found); the "
+              "energy drift and the largest overlap are shown to confirm it.", "",
+              "![neighbour-list skin](knob_neighbour_skin.png)", ""]
+    lines += table(["φ", "skin", "events/s", "pair collisions/s", "rebuilds per collision", "energy drift",
+                    "largest pair overlap", "bytes per grain", "CPU share"],
+                   [[f"{r['packing_fraction']:.2f}", f"{r['knob']:g}", r["events_per_second"],
+                     r["collisions_per_second"],
+                     (r["list_rebuilds"] if r["knob"] else r["cell_crossings"]) / r["pair_collisions"],
+                     r["energy_drift"], r["largest_pair_overlap"], r.get("bytes_per_grain"),
+                     f"{r['cpu_share']:.2f}"]
+                    for r in curves["neighbour_skin"]])
 
     o = results["overhead"]
     lines += ["## The Python layer", "",

@@ -17,7 +17,8 @@ def test_smoke_report_writes_every_file_and_scene(tmp_path):
     assert result.returncode == 0, result.stderr
 
     for name in ("report.md", "results.json", "rate_vs_n.png", "knob_contact_time.png",
-                 "knob_crossover_velocity.png", "knob_root_tolerance.png", "knob_cell_width.png"):
+                 "knob_crossover_velocity.png", "knob_root_tolerance.png", "knob_cell_width.png",
+                 "knob_neighbour_skin.png"):
         assert (out / name).stat().st_size > 0, name
     for png in out.glob("*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -36,8 +37,13 @@ def test_smoke_report_writes_every_file_and_scene(tmp_path):
     assert all(r["low"] <= r["median"] <= r["high"] for r in results["growth"])
     assert "Cost growth, paired" in report
     assert [r["scene"] for r in results["layers"]] == ["B3", "B4", "B5"]
-    assert set(results["knobs"]) == {"contact_time", "crossover_velocity", "root_tolerance", "cell_width"}
-    assert {m["kind"] for m in results["memory"]} == {"smooth", "rough"}
+    assert set(results["knobs"]) == {"contact_time", "crossover_velocity", "root_tolerance", "cell_width",
+                                      "neighbour_skin"}
+    # the cell-width sweep runs on cells, the skin sweep on lists where its skin is above 0
+    assert all(r["neighbour_skin"] == 0 for r in results["knobs"]["cell_width"])
+    assert all((r["neighbour_skin"] > 0) == (r["knob"] > 0) for r in results["knobs"]["neighbour_skin"])
+    assert {m["kind"] for m in results["memory"]} == {"smooth", "smooth dense", "rough"}
+    assert "### Neighbour-list skin (B1)" in report
     assert results["machine"]["commit"]
     # every measurement printed its line as it finished
     assert result.stdout.count("events/s") >= len(results["gases"]) + 3

@@ -69,13 +69,19 @@ fn kinetic(sim: &Simulation) -> f64 {
     t + r
 }
 
+/// At φ = 0.45 the default searches neighbour lists; the same gas on cells beside it.
 fn b1_elastic_gas(c: &mut Criterion) {
-    for phi in [0.30, 0.45] {
-        let sim = Simulation::new(elastic_gas(32_000, phi, 1).unwrap()).unwrap();
-        let sim = equilibrated(sim, 20 * 32_000);
+    for (phi, skin, search) in [
+        (0.30, None, ""),
+        (0.45, None, ""),
+        (0.45, Some(0.0), " cells"),
+    ] {
+        let mut scene = elastic_gas(32_000, phi, 1).unwrap();
+        scene.numerics.neighbour_skin = skin;
+        let sim = equilibrated(Simulation::new(scene).unwrap(), 20 * 32_000);
         bench_scene(
             c,
-            &format!("B1 elastic gas N=32000 phi={phi}"),
+            &format!("B1 elastic gas N=32000 phi={phi}{search}"),
             sim,
             kinetic,
         );

@@ -1311,8 +1311,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
     }
 
-    /// Starts loading grain k, its event and queue entry, and the first grain of each cell
-    /// around it.
+    /// Starts loading grain k, its event and queue entry, and its neighbour list's row or else
+    /// the first grain of each cell around it.
     #[inline]
     fn prefetch_neighbourhood(&self, k: usize) {
         let sim = &*self.sim;
@@ -1320,6 +1320,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         prefetch(&g.flight[k]);
         prefetch(&sim.events[k]);
         sim.queue.prefetch(k);
+        if let Some(lists) = &sim.lists {
+            lists.prefetch_row(k);
+            return;
+        }
         let grid = &sim.levels.grids[g.level[k] as usize];
         grid.for_each_first_around(grid.coords(grid.cell_of(k)), |j| prefetch(&g.flight[j]));
     }

@@ -191,11 +191,19 @@ impl NeighbourLists {
     }
 
     /// Room per row, for a fluid at `packing_fraction` listing centres within `reach` (in σ
-    /// of the grains' diameter): the mean count with room for its fluctuations.
+    /// of the grains' diameter): the mean count and three of its Poisson deviations, more than
+    /// a fluid's counts stray. Rows grow when one fills, so this is about memory, not safety.
     pub fn capacity_for(packing_fraction: f64, reach: f64) -> usize {
         let density = 6.0 * packing_fraction / std::f64::consts::PI;
         let mean = density * 4.0 / 3.0 * std::f64::consts::PI * reach.powi(3);
-        (1.5 * mean + 4.0 * mean.sqrt() + 4.0).ceil() as usize
+        (mean + 3.0 * mean.sqrt() + 2.0).ceil() as usize
+    }
+
+    /// Starts loading the row of the grain at place i.
+    #[inline]
+    pub fn prefetch_row(&self, i: usize) {
+        crate::memory::prefetch(&self.len[i]);
+        crate::memory::prefetch(&self.entries[i * self.capacity]);
     }
 }
 
