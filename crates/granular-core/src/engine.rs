@@ -671,7 +671,7 @@ impl Simulation {
             let c = lists.centre[i];
             grid.for_each_neighbour(grid.cell_of(i), |j, shift| {
                 if j > i {
-                    list_if_near(&mut lists, i, c, j, shift);
+                    list_if_near(&mut lists, i, c, j, Image::Shifted(shift));
                 }
             });
         }
@@ -1723,11 +1723,19 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if cell != grid.cell_of(i) {
             grid.move_to(i, cell);
         }
-        grid.for_each_neighbour(cell, |j, shift| {
+        let k = grid.coords(cell);
+        let inside = grid.for_each_neighbour_inside(k, |j| {
             if j != i {
-                list_if_near(lists, i, p, j, shift);
+                list_if_near(lists, i, p, j, Image::Own);
             }
         });
+        if !inside {
+            grid.for_each_neighbour_at(k, |j, shift| {
+                if j != i {
+                    list_if_near(lists, i, p, j, Image::Shifted(shift));
+                }
+            });
+        }
         self.predict_listed(i);
     }
 
@@ -2011,15 +2019,21 @@ enum Image {
     Shifted(DVec3),
 }
 
-/// Puts grains i (centred at c) and j, seen at j's centre plus `shift`, on each other's lists
-/// if their centres are within the lists' reach.
-#[inline]
-fn list_if_near(lists: &mut NeighbourLists, i: usize, c: DVec3, j: usize, shift: DVec3) {
+/// Puts grains i (centred at c) and j, seen at `image` of j's centre, on each other's lists if
+/// their centres are within the lists' reach.
+#[inline(always)]
+fn list_if_near(lists: &mut NeighbourLists, i: usize, c: DVec3, j: usize, image: Image) {
     let reach = lists.reach;
-    if (c - (lists.centre[j] + shift)).length_squared() < reach * reach {
-        // A cell's shift is 0 or one period either way along each axis.
-        let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
-        let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
+    let (d, code) = match image {
+        Image::Own => (c - lists.centre[j], OWN_IMAGE),
+        Image::Shifted(shift) => {
+            // A cell's shift is 0 or one period either way along each axis.
+            let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+            let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
+            (c - (lists.centre[j] + shift), code)
+        }
+    };
+    if d.length_squared() < reach * reach {
         lists.push(i, j, code);
         lists.push(j, i, 26 - code);
     }
