@@ -2007,9 +2007,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 }
 
-/// Time to leave the slab [lo, hi] for a point at x moving at v with acceleration −accel, and
-/// whether it leaves through the top. A point on the wrong side by round-off leaves at once
-/// only if it is moving out; one that has just come in stays.
 /// Where a grain's neighbour is to be found, as the pair test adds it.
 #[derive(Clone, Copy)]
 enum Image {
@@ -2039,6 +2036,9 @@ fn list_if_near(lists: &mut NeighbourLists, i: usize, c: DVec3, j: usize, image:
     }
 }
 
+/// Time to leave the slab [lo, hi] for a point at x moving at v with acceleration −accel, and
+/// whether it leaves through the top. A point on the wrong side by round-off leaves at once
+/// only if it is moving out; one that has just come in stays.
 #[inline]
 fn leave_slab(x: f64, v: f64, accel: f64, lo: f64, hi: f64) -> Option<(f64, bool)> {
     if accel == 0.0 {
