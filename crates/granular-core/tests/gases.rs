@@ -153,7 +153,13 @@ fn heated_gas_a2_grows_with_density_as_in_the_seed() {
 /// each grain's c⁴ against its own cell's temperature (estimated without bias from the
 /// cell's other grains) lowers a₂ smoothly with the cell, 0.0289 at 18σ, 0.0277 at 12σ, 0.0264
 /// at 9σ, 0.0234 at 6σ, 0.0205 at 4.6σ: energies are correlated at every scale, and no cell
-/// size gives a plateau to read a homogeneous value from. Run with `--ignored`.
+/// size gives a plateau to read a homogeneous value from. Nor is it van Noije–Ernst's
+/// truncation alone: a direct simulation Monte Carlo of the homogeneous Boltzmann equation
+/// (10⁵ particles, the same white noise) gives a₂ = 0.0235 ± 0.0003 with kicks every 0.035
+/// collisions per particle and 0.0245 ± 0.0003 every 0.14 (the engine's default is about 0.1),
+/// and −0.0126 ± 0.0002 at e = 0.9 (van Noije–Ernst −0.0118; the engine −0.0133 ± 0.0009):
+/// first Sonine is 5–8% off the Boltzmann value either way, and the engine's excess at e = 0.5
+/// lies above both. Run with `--ignored`.
 #[test]
 #[ignore = "known disagreement: a2 is 12–15% above van Noije–Ernst at φ = 0.0429, e = 0.5"]
 fn heated_gas_at_e_0_5_and_nu_0_has_the_van_noije_ernst_a2() {
