@@ -1687,11 +1687,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         };
         for &entry in lists.of(i) {
             let (j, code) = split(entry);
-            let image = if code == OWN_IMAGE {
-                Image::Own
-            } else {
-                Image::Shifted(lists.shift[code])
-            };
+            // Adding the zero shift of the own image costs less than choosing not to.
+            let image = Image::Shifted(lists.shift[code & 31]);
             self.pair_test(i, p, v, r, j, image, &mut best);
         }
         self.sim.events[i] = best.into();

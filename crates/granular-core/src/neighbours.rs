@@ -23,7 +23,7 @@ const _: () = assert!(crate::scene::MAX_GRAINS <= PLACE_MASK as usize);
 pub const OWN_IMAGE: usize = 13;
 
 /// One neighbour on a list: its place and the periodic image (a code 0..27 of the shift,
-/// one of −L, 0, +L along each axis) its position is seen at.
+/// one of −L, 0, +L along each axis) its position is seen at, below 32.
 #[inline(always)]
 pub fn split(entry: u32) -> (usize, usize) {
     (
@@ -46,8 +46,9 @@ pub struct NeighbourLists {
     pub skin: f64,
     /// Centres closer than this are listed: the largest diameter and two skins.
     pub reach: f64,
-    /// The shift of each image code.
-    pub shift: [DVec3; 27],
+    /// The shift of each image code (room for every 5-bit code, so that looking one up needs
+    /// no bounds check; codes above 26 are never made).
+    pub shift: [DVec3; 32],
     capacity: usize,
     len: Vec<u32>,
     entries: Vec<u32>,
@@ -67,8 +68,8 @@ impl NeighbourLists {
     ) -> NeighbourLists {
         let n = centres.len();
         let capacity = capacity.max(4);
-        let mut shift = [DVec3::ZERO; 27];
-        for (code, s) in shift.iter_mut().enumerate() {
+        let mut shift = [DVec3::ZERO; 32];
+        for (code, s) in shift.iter_mut().take(27).enumerate() {
             let step = |k: usize| (k % 3) as f64 - 1.0;
             *s = DVec3::new(step(code), step(code / 3), step(code / 9)) * size;
         }
