@@ -1561,11 +1561,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
         let inside = grid.for_each_neighbour_inside(k, |j| {
-            self.pair_test(i, p, v, r, j, Image::Own, &mut best);
+            if j != i {
+                self.pair_test(p, v, r, j, Image::Own, &mut best);
+            }
         });
         if !inside {
             grid.for_each_neighbour_at(k, |j, shift| {
-                self.pair_test(i, p, v, r, j, Image::Shifted(shift), &mut best);
+                if j != i {
+                    self.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
+                }
             });
         }
         if sim.levels.grids.len() > 1 {
@@ -1577,7 +1581,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                         lo.map(|x| x - reach),
                         hi.map(|x| x + reach),
                         |j, shift| {
-                            self.pair_test(i, p, v, r, j, Image::Shifted(shift), &mut best);
+                            self.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
                         },
                     );
                 }
@@ -1611,27 +1615,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         self.sim.queue.schedule(i, best.time);
     }
 
-    /// Grain i (at p with velocity v and radius r, now) against neighbour j seen at the periodic
-    /// image `image`: keeps their contact in `best` if it comes before `best` and before
-    /// j's own next event. Inlined into the neighbour loops, which call it ~20 times a prediction.
-    #[allow(clippy::too_many_arguments)]
+    /// A grain (at p with velocity v and radius r, now) against another, j, seen at the
+    /// periodic image `image`: keeps their contact in `best` if it comes before `best` and
+    /// before j's own next event. Inlined into the neighbour loops, which call it ~20 times a
+    /// prediction; a walk that may meet the grain itself skips it before calling.
     #[inline(always)]
-    fn pair_test(
-        &self,
-        i: usize,
-        p: DVec3,
-        v: DVec3,
-        r: f64,
-        j: usize,
-        image: Image,
-        best: &mut Event,
-    ) {
+    fn pair_test(&self, p: DVec3, v: DVec3, r: f64, j: usize, image: Image, best: &mut Event) {
         let sim = &*self.sim;
         let now = sim.now;
         let g = &sim.grains;
-        if j == i {
-            return;
-        }
         let (pj, vj) = self.state_now(j);
         let dr = match image {
             Image::Own => p - pj,
@@ -1689,7 +1681,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             let (j, code) = split(entry);
             // Adding the zero shift of the own image costs less than choosing not to.
             let image = Image::Shifted(lists.shift[code & 31]);
-            self.pair_test(i, p, v, r, j, image, &mut best);
+            self.pair_test(p, v, r, j, image, &mut best);
         }
         self.sim.events[i] = best.into();
         self.sim.queue.schedule(i, best.time);
