@@ -93,6 +93,7 @@ impl NeighbourLists {
 
     /// Lists j, seen at image `code`, among i's neighbours, making every row longer if i's is
     /// full.
+    #[inline]
     pub fn push(&mut self, i: usize, j: usize, code: usize) {
         if self.len[i] as usize == self.capacity {
             self.widen();
@@ -123,6 +124,8 @@ impl NeighbourLists {
     }
 
     /// Half again as much room in every row.
+    #[cold]
+    #[inline(never)]
     fn widen(&mut self) {
         let wider = self.capacity + self.capacity / 2;
         let mut entries = vec![0; self.len.len() * wider];
