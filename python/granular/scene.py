@@ -584,21 +584,13 @@ class Scene:
             :attr:`Simulation.neighbour_skin` says which a run uses. The physics is the same
             either way; the trajectory differs by round-off.
         """
-        if isinstance(neighbour_skin, str):
-            if neighbour_skin != "auto":
-                raise SceneError(f"invalid neighbour_skin = {neighbour_skin!r}: "
-                                 "must be 'auto' or a number from 0 to 1")
-            skin = math.nan
-        else:
-            skin = None if neighbour_skin is None else _float("neighbour_skin", neighbour_skin)
-            if skin is not None and math.isnan(skin):
-                raise SceneError("invalid neighbour_skin = nan: must be 'auto' or a number "
-                                 "from 0 to 1")
+        if neighbour_skin is not None and not isinstance(neighbour_skin, str):
+            neighbour_skin = _float("neighbour_skin", neighbour_skin)
         return self._derived(self._native.with_numerics(
             None if cell_width is None else _float("cell_width", cell_width),
             None if root_tolerance is None else _float("root_tolerance", root_tolerance),
             None if sort_interval is None else _float("sort_interval", sort_interval),
-            skin,
+            neighbour_skin,
         ))
 
     # ----------------------------------------------------------------------------- text forms
@@ -801,10 +793,7 @@ class Scene:
         """Numerical settings: {cell_width (largest diameters), root_tolerance (σ),
         sort_interval (events per grain), neighbour_skin (largest diameters, 0 for cells,
         ``"auto"`` for the engine's choice)}."""
-        numerics = self._native.numerics
-        if numerics["neighbour_skin"] is None:
-            numerics["neighbour_skin"] = "auto"
-        return numerics
+        return self._native.numerics
 
     @property
     def pair_materials(self) -> dict[tuple[int, int], dict]:

@@ -318,8 +318,10 @@ struct Levels {
 
 impl Levels {
     /// Size classes: sorted diameters, a new class whenever a diameter exceeds twice the
-    /// smallest of the current class.
-    fn new(scene: &Scene, positions: &[DVec3]) -> (Levels, Vec<u8>) {
+    /// smallest of the current class. With neighbour lists of skin `skin` (in largest
+    /// diameters, 0 for none) grains are filed by the centres of their lists, up to a skin
+    /// away, so cells are a list reach wide at least.
+    fn new(scene: &Scene, positions: &[DVec3], skin: f64) -> (Levels, Vec<u8>) {
         let mut order: Vec<usize> = (0..scene.species.len()).collect();
         order.sort_by(|&a, &b| {
             scene.species[a]
@@ -345,11 +347,7 @@ impl Levels {
             .iter()
             .map(|&s| class_of_species[s as usize])
             .collect();
-        // Neighbour lists file grains by the centres of their lists, up to a skin away.
-        let width = scene
-            .numerics
-            .cell_width
-            .max(1.0 + 2.0 * scene.neighbour_skin());
+        let width = scene.numerics.cell_width.max(1.0 + 2.0 * skin);
         let grids = if largest.len() == 1 {
             let mut grid = Grid::new(scene, largest[0] * width);
             grid.fill(positions);
@@ -533,7 +531,8 @@ impl Simulation {
             species,
         };
         let positions: Vec<DVec3> = grains.flight.iter().map(|f| f.position).collect();
-        let (levels, level) = Levels::new(&scene, &positions);
+        let skin = scene.neighbour_skin();
+        let (levels, level) = Levels::new(&scene, &positions, skin);
         let mut grains = grains;
         grains.level = level;
         let c = scene.container;
@@ -631,8 +630,8 @@ impl Simulation {
         if sim.protects() {
             sim.grains.last_collision = vec![f64::NEG_INFINITY; n];
         }
-        if sim.scene.neighbour_skin() > 0.0 {
-            sim.build_lists();
+        if skin > 0.0 {
+            sim.build_lists(skin);
         }
         sim.update_rest_speed();
         sim.plan_next_change();
@@ -648,24 +647,16 @@ impl Simulation {
         self.bytes_per_grain() * self.n() as f64 >= PREFETCH_FROM_BYTES
     }
 
-    /// Every grain's neighbour list, centred where it stands (validation has made sure the
-    /// box is periodic, with one grid of at least three cells along each axis, each a list
-    /// reach wide).
-    fn build_lists(&mut self) {
+    /// Every grain's neighbour list of skin `skin` (in largest diameters), centred where it
+    /// stands (validation has made sure the box is periodic, with one grid of at least three
+    /// cells along each axis, each a list reach wide).
+    fn build_lists(&mut self, skin: f64) {
         let n = self.n();
         let sigma = self.scene.max_diameter();
-        let skin = self.scene.neighbour_skin() * sigma;
-        let reach = sigma + 2.0 * skin;
-        let volume: f64 = self.size.x * self.size.y * self.size.z;
-        let filled: f64 = self
-            .grains
-            .flight
-            .iter()
-            .map(|f| 4.0 / 3.0 * std::f64::consts::PI * f.radius.powi(3))
-            .sum();
-        let capacity = NeighbourLists::capacity_for(filled / volume, reach / sigma);
+        let reach = sigma * (1.0 + 2.0 * skin);
+        let capacity = NeighbourLists::capacity_for(self.scene.packing_fraction(), reach / sigma);
         let centres = self.grains.flight.iter().map(|f| f.position).collect();
-        let mut lists = NeighbourLists::new(skin, reach, self.size, centres, capacity);
+        let mut lists = NeighbourLists::new(skin * sigma, reach, self.size, centres, capacity);
         let grid = &self.levels.grids[0];
         for i in 0..n {
             let c = lists.centre[i];
@@ -1712,6 +1703,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if cell != grid.cell_of(i) {
             grid.move_to(i, cell);
         }
+        // Written out as in `predict`: one walk shared through a closure taking the image cost
+        // 7–11% more instructions per event.
         let k = grid.coords(cell);
         let inside = grid.for_each_neighbour_inside(k, |j| {
             if j != i {

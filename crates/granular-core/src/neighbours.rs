@@ -104,7 +104,7 @@ impl NeighbourLists {
     }
 
     /// Takes j off i's list (the last neighbour takes its slot).
-    pub fn remove(&mut self, i: usize, j: usize) {
+    fn remove(&mut self, i: usize, j: usize) {
         let start = i * self.capacity;
         let len = self.len[i] as usize;
         let row = &mut self.entries[start..start + len];

@@ -720,7 +720,7 @@ impl Scene {
     /// Why neighbour lists with this skin do not fit the scene, if they do not.
     fn neighbour_lists_refused(&self, skin: f64) -> Option<String> {
         let c = &self.container;
-        let why = if c.x != Side::Periodic || c.y != Side::Periodic || c.z != Vertical::Periodic {
+        if c.x != Side::Periodic || c.y != Side::Periodic || c.z != Vertical::Periodic {
             Some("neighbour lists need a box periodic along x, y and z".to_string())
         } else if c.is_cylinder() {
             Some("neighbour lists need a box, not a cylinder".to_string())
@@ -744,8 +744,7 @@ impl Scene {
             } else {
                 None
             }
-        };
-        why
+        }
     }
 
     fn validate_schedule(&self) -> Result<()> {

@@ -44,3 +44,31 @@ pub fn run_checked(sim: &mut Simulation, duration: f64, samples: usize) -> (f64,
         plate.max(d.largest_wall_overlap),
     )
 }
+
+/// Runs an elastic gas for `collisions_per_grain` pair collisions per grain and asserts that
+/// its kinetic energy and momentum are kept to round-off, that no two grains ever overlapped
+/// and that none overlaps now.
+pub fn assert_elastic_run_conserves(sim: &mut Simulation, collisions_per_grain: f64, label: &str) {
+    let n = sim.n() as f64;
+    let e0 = sim.kinetic_energy().0;
+    let mut t = sim.time();
+    while 2.0 * sim.counters().pair_collisions as f64 / n < collisions_per_grain {
+        t += 0.5;
+        sim.advance(t, u64::MAX).unwrap();
+    }
+    let drift = (sim.kinetic_energy().0 - e0).abs() / e0;
+    let p = sim.momentum().length();
+    let overlap = sim.largest_overlap().0;
+    println!(
+        "{label}: drift {drift:.2e}, |p| {p:.2e}, overlap {overlap:.2e}, {:?}, {:?}",
+        sim.diagnostics(),
+        sim.counters()
+    );
+    assert!(drift <= 1e-10, "{label}: energy drift {drift:e}");
+    assert!(p <= 1e-9 * n, "{label}: momentum {p:e}");
+    assert!(
+        overlap < 1e-9 && sim.diagnostics().largest_pair_overlap < 1e-9,
+        "{label}: overlap {overlap:e}, {:?}",
+        sim.diagnostics()
+    );
+}

@@ -10,6 +10,8 @@
 //! collisions): the tolerance is 3 standard errors over blocks plus the equation of state's
 //! error.
 
+mod common;
+
 use granular_core::{presets, Simulation};
 use std::f64::consts::PI;
 
@@ -140,24 +142,8 @@ fn collision_rate_and_pressure_match_enskog_carnahan_starling_at_phi_0_45() {
 #[test]
 fn energy_and_momentum_are_conserved_over_hundreds_of_collisions_per_grain() {
     for phi in [0.1, 0.3, 0.45] {
-        let n = 2000;
-        let mut sim = Simulation::new(presets::elastic_gas(n, phi, 3).unwrap()).unwrap();
-        let e0 = sim.kinetic_energy().0;
-        let mut t = 0.0;
-        while 2.0 * sim.counters().pair_collisions as f64 / (n as f64) < 150.0 {
-            t += 1.0;
-            sim.advance(t, u64::MAX).unwrap();
-        }
-        let drift = (sim.kinetic_energy().0 - e0).abs() / e0;
-        let p = sim.momentum().length();
-        let overlap = sim.largest_overlap().0;
-        println!(
-            "phi {phi}: drift {drift:.2e}, |p| {p:.2e}, overlap {overlap:.2e}, {:?}",
-            sim.diagnostics()
-        );
-        assert!(drift <= 1e-10, "energy drift {drift:e}");
-        assert!(p <= 1e-9 * (n as f64), "momentum {p:e}");
-        assert!(overlap < 1e-9 && sim.diagnostics().largest_pair_overlap < 1e-9);
+        let mut sim = Simulation::new(presets::elastic_gas(2000, phi, 3).unwrap()).unwrap();
+        common::assert_elastic_run_conserves(&mut sim, 150.0, &format!("phi {phi}"));
     }
 }
 

@@ -5,6 +5,8 @@
 //! the physics afterwards must hold on its own (the equation of state in `elastic_gas.rs`,
 //! conservation here).
 
+mod common;
+
 use granular_core::presets::{elastic_gas, heated_gas};
 use granular_core::{Error, Scene, Simulation};
 
@@ -56,25 +58,10 @@ fn lists_and_cells_find_the_same_first_collisions() {
 #[test]
 fn a_dense_gas_on_lists_conserves_energy_and_momentum_and_never_overlaps() {
     for (phi, skin) in [(0.35, 0.05), (0.45, 0.25), (0.55, 0.6)] {
-        let n = 2000;
-        let mut sim = Simulation::new(with_skin(elastic_gas(n, phi, 3).unwrap(), skin)).unwrap();
-        let e0 = sim.kinetic_energy().0;
-        let mut t = 0.0;
-        while 2.0 * sim.counters().pair_collisions as f64 / (n as f64) < 100.0 {
-            t += 0.5;
-            sim.advance(t, u64::MAX).unwrap();
-        }
-        let drift = (sim.kinetic_energy().0 - e0).abs() / e0;
-        let p = sim.momentum().length();
-        let overlap = sim.largest_overlap().0;
-        println!(
-            "phi {phi}, skin {skin}: drift {drift:.2e}, |p| {p:.2e}, overlap {overlap:.2e}, {:?}",
-            sim.counters()
-        );
-        assert!(drift <= 1e-10, "energy drift {drift:e}");
-        assert!(p <= 1e-9 * (n as f64), "momentum {p:e}");
-        assert!(overlap < 1e-9 && sim.diagnostics().largest_pair_overlap < 1e-9);
-        for i in 0..n {
+        let mut sim = Simulation::new(with_skin(elastic_gas(2000, phi, 3).unwrap(), skin)).unwrap();
+        common::assert_elastic_run_conserves(&mut sim, 100.0, &format!("phi {phi}, skin {skin}"));
+        assert!(sim.counters().list_rebuilds > 0);
+        for i in 0..sim.n() {
             let x = sim.position(i);
             assert!(x
                 .to_array()

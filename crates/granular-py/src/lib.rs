@@ -78,6 +78,13 @@ fn core_error(e: granular_core::Error) -> PyErr {
     }
 }
 
+/// `neighbour_skin` as Python passes it: a number, or the word "auto".
+#[derive(FromPyObject)]
+enum SkinArg {
+    Skin(f64),
+    Word(String),
+}
+
 /// Rows of an (n, 3) float64 array, or a `SceneError` naming `field`.
 fn rows(field: &str, array: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
     let shape = array.shape();
@@ -514,22 +521,28 @@ impl PyScene {
     }
 
     /// The same scene with the numerical settings changed where given.
-    /// `neighbour_skin`: None keeps it, NaN asks for the automatic choice, a number sets it.
     #[pyo3(signature = (cell_width=None, root_tolerance=None, sort_interval=None, neighbour_skin=None))]
     fn with_numerics(
         &self,
         cell_width: Option<f64>,
         root_tolerance: Option<f64>,
         sort_interval: Option<f64>,
-        neighbour_skin: Option<f64>,
+        neighbour_skin: Option<SkinArg>,
     ) -> PyResult<Self> {
         let mut scene = self.inner.clone();
         let n = &mut scene.numerics;
         n.cell_width = cell_width.unwrap_or(n.cell_width);
         n.root_tolerance = root_tolerance.unwrap_or(n.root_tolerance);
         n.sort_interval = sort_interval.unwrap_or(n.sort_interval);
-        if let Some(skin) = neighbour_skin {
-            n.neighbour_skin = (!skin.is_nan()).then_some(skin);
+        match neighbour_skin {
+            None => {}
+            Some(SkinArg::Skin(skin)) => n.neighbour_skin = Some(skin),
+            Some(SkinArg::Word(word)) if word == "auto" => n.neighbour_skin = None,
+            Some(SkinArg::Word(word)) => {
+                return Err(SceneError::new_err(format!(
+                    "invalid neighbour_skin = {word:?}: must be 'auto' or a number from 0 to 1"
+                )))
+            }
         }
         validated(scene)
     }
@@ -744,7 +757,7 @@ impl PyScene {
     }
 
     /// Numerical settings as a dict of cell_width, root_tolerance, sort_interval and
-    /// neighbour_skin (None: chosen by the engine).
+    /// neighbour_skin ("auto": chosen by the engine).
     #[getter]
     fn numerics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let n = &self.inner.numerics;
@@ -752,7 +765,10 @@ impl PyScene {
         d.set_item("cell_width", n.cell_width)?;
         d.set_item("root_tolerance", n.root_tolerance)?;
         d.set_item("sort_interval", n.sort_interval)?;
-        d.set_item("neighbour_skin", n.neighbour_skin)?;
+        match n.neighbour_skin {
+            Some(skin) => d.set_item("neighbour_skin", skin)?,
+            None => d.set_item("neighbour_skin", "auto")?,
+        }
         Ok(d)
     }
 
