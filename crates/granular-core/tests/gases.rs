@@ -140,6 +140,35 @@ fn heated_gas_a2_grows_with_density_as_in_the_seed() {
     );
 }
 
+/// The seed's fig. 5.4: at 5ν₀ the simulated a₂ changes sign near e ≈ 0.8, above van
+/// Noije–Ernst's 1/√2. Here a₂ must be positive at e = 1/√2, where the theory gives zero, and
+/// negative at e = 0.85, each by three standard errors (300 samples of 4000 grains, ±0.001),
+/// so the sign change lies between the two. (We measure +0.008 at 1/√2, and the sign change
+/// between 0.75 and 0.8: a₂ =
+/// +0.0019 ± 0.0009 at 0.75, −0.0026 ± 0.0016 at 0.8.)
+#[test]
+fn heated_gas_a2_changes_sign_above_one_over_root_two_at_five_nu_0_as_in_the_seed() {
+    let e_theory_zero = std::f64::consts::FRAC_1_SQRT_2;
+    let at_zero = steady_state(4000, 0.214, e_theory_zero, 300, 6);
+    let above = steady_state(4000, 0.214, 0.85, 300, 7);
+    report(
+        "e = 1/√2, φ = 0.214",
+        &at_zero,
+        sonine_a2_heated(e_theory_zero),
+    );
+    report("e = 0.85, φ = 0.214", &above, sonine_a2_heated(0.85));
+    assert!(
+        at_zero.a2.0 > 3.0 * at_zero.a2.1,
+        "a2 {:?} at e = 1/√2",
+        at_zero.a2
+    );
+    assert!(
+        above.a2.0 < -3.0 * above.a2.1,
+        "a2 {:?} at e = 0.85",
+        above.a2
+    );
+}
+
 /// The request at ν₀ and e = 0.5, which this code does not meet: we measure
 /// a₂ = 0.0293 ± 0.0007 (4000 grains; 0.0286–0.0300 with 16 000 and 64 000) against van
 /// Noije–Ernst 0.0256, while the seed reports a few percent at this density. The excess grows
