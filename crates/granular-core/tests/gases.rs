@@ -144,8 +144,7 @@ fn heated_gas_a2_grows_with_density_as_in_the_seed() {
 /// Noije–Ernst's 1/√2. Here a₂ must be positive at e = 1/√2, where the theory gives zero, and
 /// negative at e = 0.85, each by three standard errors (300 samples of 4000 grains, ±0.001),
 /// so the sign change lies between the two. (We measure +0.008 at 1/√2, and the sign change
-/// between 0.75 and 0.8: a₂ =
-/// +0.0019 ± 0.0009 at 0.75, −0.0026 ± 0.0016 at 0.8.)
+/// between 0.75 and 0.8: a₂ = +0.0019 ± 0.0009 at 0.75, −0.0026 ± 0.0016 at 0.8.)
 #[test]
 fn heated_gas_a2_changes_sign_above_one_over_root_two_at_five_nu_0_as_in_the_seed() {
     let e_theory_zero = std::f64::consts::FRAC_1_SQRT_2;
