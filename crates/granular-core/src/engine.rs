@@ -1416,20 +1416,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
     }
 
-    /// Position and velocity of grain j at the current time, without touching its state.
-    #[inline]
-    fn state_now(&self, j: usize) -> (DVec3, DVec3) {
-        let f = &self.sim.grains.flight[j];
-        let dt = self.sim.now - f.t;
-        let mut p = f.position + f.velocity * dt;
-        let mut v = f.velocity;
-        if GRAVITY {
-            p.z -= 0.5 * self.sim.gravity * dt * dt;
-            v.z -= self.sim.gravity * dt;
-        }
-        (p, v)
-    }
-
     /// Predicts grain i's earliest event from now and schedules it.
     fn predict(&mut self, i: usize) {
         if self.sim.lists.is_some() {
@@ -1551,15 +1537,16 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
+        let partners = Partners::<GRAVITY>::of(sim);
         let inside = grid.for_each_neighbour_inside(k, |j| {
             if j != i {
-                self.pair_test(p, v, r, j, Image::Own, &mut best);
+                partners.pair_test(p, v, r, j, Image::Own, &mut best);
             }
         });
         if !inside {
             grid.for_each_neighbour_at(k, |j, shift| {
                 if j != i {
-                    self.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
+                    partners.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
                 }
             });
         }
@@ -1572,7 +1559,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                         lo.map(|x| x - reach),
                         hi.map(|x| x + reach),
                         |j, shift| {
-                            self.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
+                            partners.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
                         },
                     );
                 }
@@ -1606,53 +1593,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         self.sim.queue.schedule(i, best.time);
     }
 
-    /// A grain (at p with velocity v and radius r, now) against another, j, seen at the
-    /// periodic image `image`: keeps their contact in `best` if it comes before `best` and
-    /// before j's own next event. Inlined into the neighbour loops, which call it ~20 times a
-    /// prediction; a walk that may meet the grain itself skips it before calling.
-    #[inline(always)]
-    fn pair_test(&self, p: DVec3, v: DVec3, r: f64, j: usize, image: Image, best: &mut Event) {
-        let sim = &*self.sim;
-        let now = sim.now;
-        let g = &sim.grains;
-        let (pj, vj) = self.state_now(j);
-        let dr = match image {
-            Image::Own => p - pj,
-            Image::Shifted(shift) => p - (pj + shift),
-        };
-        let dv = v - vj;
-        let b = dr.dot(dv);
-        if b >= 0.0 {
-            return;
-        }
-        let contact = r + g.flight[j].radius;
-        let c = dr.length_squared() - contact * contact;
-        // dt ≥ c/(−2b): a pair that cannot beat the best event so far needs no square root.
-        if c > -2.0 * b * (best.time - now) * (1.0 + 1e-12) {
-            return;
-        }
-        let dt = if c <= 0.0 {
-            0.0
-        } else {
-            let a = dv.length_squared();
-            let disc = b * b - a * c;
-            if disc < 0.0 {
-                return;
-            }
-            c / (-b + disc.sqrt())
-        };
-        let t = now + dt;
-        if t < best.time && t < sim.events[j].time {
-            *best = Event {
-                time: t,
-                kind: Kind::Pair {
-                    partner: j as u32,
-                    partner_counter: g.counter[j],
-                },
-            };
-        }
-    }
-
     /// [`predict`](Self::predict) with neighbour lists: the skin and the listed grains.
     fn predict_listed(&mut self, i: usize) {
         self.advance_grain(i);
@@ -1668,11 +1608,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             time: sim.now + leave_skin(p - lists.centre[i], v, lists.skin),
             kind: Kind::Rebuild,
         };
+        let partners = Partners::<GRAVITY>::of(sim);
         for &entry in lists.of(i) {
             let (j, code) = split(entry);
             // Adding the zero shift of the own image costs less than choosing not to.
             let image = Image::Shifted(lists.shift[code & 31]);
-            self.pair_test(p, v, r, j, image, &mut best);
+            partners.pair_test(p, v, r, j, image, &mut best);
         }
         self.sim.events[i] = best.into();
         self.sim.queue.schedule(i, best.time);
@@ -1778,7 +1719,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut dr = g.flight[i].position - g.flight[j].position;
         for a in 0..3 {
             if sim.periodic[a] {
-                dr[a] -= sim.size[a] * (dr[a] / sim.size[a]).round();
+                dr[a] = nearest_image(dr[a], sim.size[a]);
             }
         }
         let d = dr.length();
@@ -2018,6 +1959,106 @@ fn list_if_near(lists: &mut NeighbourLists, i: usize, c: DVec3, j: usize, image:
     }
 }
 
+/// What a pair test reads of the other grains: the simulation's arrays taken out once per
+/// prediction, so that the neighbour loop holds them in registers instead of reloading them
+/// through the simulation at every neighbour.
+#[derive(Clone, Copy)]
+struct Partners<'a, const GRAVITY: bool> {
+    flight: &'a [Flight],
+    counter: &'a [u32],
+    events: &'a [PackedEvent],
+    now: f64,
+    gravity: f64,
+}
+
+impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
+    #[inline(always)]
+    fn of(sim: &'a Simulation) -> Self {
+        Partners {
+            flight: &sim.grains.flight,
+            counter: &sim.grains.counter,
+            events: &sim.events,
+            now: sim.now,
+            gravity: sim.gravity,
+        }
+    }
+
+    /// Position and velocity of grain j now, without touching its state.
+    #[inline(always)]
+    fn state_now(&self, j: usize) -> (DVec3, DVec3) {
+        let f = &self.flight[j];
+        let dt = self.now - f.t;
+        let mut p = f.position + f.velocity * dt;
+        let mut v = f.velocity;
+        if GRAVITY {
+            p.z -= 0.5 * self.gravity * dt * dt;
+            v.z -= self.gravity * dt;
+        }
+        (p, v)
+    }
+
+    /// A grain (at p with velocity v and radius r, now) against another, j, seen at the
+    /// periodic image `image`: keeps their contact in `best` if it comes before `best` and
+    /// before j's own next event. Inlined into the neighbour loops, which call it ~20 times a
+    /// prediction; a walk that may meet the grain itself skips it before calling.
+    #[inline(always)]
+    fn pair_test(&self, p: DVec3, v: DVec3, r: f64, j: usize, image: Image, best: &mut Event) {
+        let now = self.now;
+        let (pj, vj) = self.state_now(j);
+        let dr = match image {
+            Image::Own => p - pj,
+            Image::Shifted(shift) => p - (pj + shift),
+        };
+        let dv = v - vj;
+        let b = dr.dot(dv);
+        if b >= 0.0 {
+            return;
+        }
+        let contact = r + self.flight[j].radius;
+        let c = dr.length_squared() - contact * contact;
+        // dt ≥ c/(−2b): a pair that cannot beat the best event so far needs no square root.
+        if c > -2.0 * b * (best.time - now) * (1.0 + 1e-12) {
+            return;
+        }
+        let dt = if c <= 0.0 {
+            0.0
+        } else {
+            let a = dv.length_squared();
+            let disc = b * b - a * c;
+            if disc < 0.0 {
+                return;
+            }
+            c / (-b + disc.sqrt())
+        };
+        let t = now + dt;
+        if t < best.time && t < self.events[j].time {
+            *best = Event {
+                time: t,
+                kind: Kind::Pair {
+                    partner: j as u32,
+                    partner_counter: self.counter[j],
+                },
+            };
+        }
+    }
+}
+
+/// d − L·round(d/L): a separation along a periodic axis of length L taken to the nearest
+/// image. Bit for bit what `round` gives, without calling it (a library call on baseline
+/// x86-64) for the separations a pair in contact can have, |d| < 1.5·L.
+#[inline]
+fn nearest_image(d: f64, length: f64) -> f64 {
+    let x = d / length;
+    let images = if x.abs() < 0.5 {
+        0.0f64.copysign(x)
+    } else if x.abs() < 1.5 {
+        1.0f64.copysign(x)
+    } else {
+        x.round()
+    };
+    d - length * images
+}
+
 /// Time to leave the slab [lo, hi] for a point at x moving at v with acceleration −accel, and
 /// whether it leaves through the top. A point on the wrong side by round-off leaves at once
 /// only if it is moving out; one that has just come in stays.
@@ -2215,6 +2256,28 @@ mod tests {
         for kind in kinds {
             let event = Event { time: 2.5, kind };
             assert_eq!(PackedEvent::from(event).event(), event);
+        }
+    }
+
+    #[test]
+    fn nearest_image_is_bit_for_bit_the_rounded_one() {
+        let length: f64 = 26.75;
+        let mut d: Vec<f64> = vec![0.0, -0.0, f64::MIN_POSITIVE, -f64::MIN_POSITIVE];
+        for x in [0.5, 1.5, 2.5] {
+            let edge = x * length;
+            for e in [edge, -edge] {
+                d.extend([e, e.next_up(), e.next_down()]);
+            }
+        }
+        let mut rng = crate::rng::Rng::new(3);
+        d.extend((0..100_000).map(|_| (rng.uniform() - 0.5) * 4.0 * length));
+        for d in d {
+            let rounded = d - length * (d / length).round();
+            assert_eq!(
+                nearest_image(d, length).to_bits(),
+                rounded.to_bits(),
+                "d = {d:e}"
+            );
         }
     }
 }
