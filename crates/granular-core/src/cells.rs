@@ -198,16 +198,17 @@ impl Grid {
             self.around(1, k[1], nx),
             self.around(2, k[2], nx * self.axes[1].count),
         );
+        let (head, next) = (self.head.as_slice(), self.next.as_slice());
         for iz in 0..z.len {
             for iy in 0..y.len {
                 let row = z.offset[iz] + y.offset[iy];
                 for ix in 0..x.len {
                     let c = row + x.offset[ix];
                     let s = DVec3::new(x.shift[ix], y.shift[iy], z.shift[iz]);
-                    let mut j = self.head[c];
+                    let mut j = head[c];
                     while j != NONE {
                         f(j as usize, s);
-                        j = self.next[j as usize];
+                        j = next[j as usize];
                     }
                 }
             }
@@ -226,14 +227,15 @@ impl Grid {
         }
         let layer = nx * ny;
         let corner = (k[0] - 1) + nx * (k[1] - 1) + layer * (k[2] - 1);
+        let (head, next) = (self.head.as_slice(), self.next.as_slice());
         for dz in 0..3 {
             for dy in 0..3 {
                 let row = corner + dz * layer + dy * nx;
-                let heads: [u32; 3] = self.head[row..row + 3].try_into().unwrap();
-                for mut j in heads {
+                for &first in &head[row..row + 3] {
+                    let mut j = first;
                     while j != NONE {
                         f(j as usize);
-                        j = self.next[j as usize];
+                        j = next[j as usize];
                     }
                 }
             }

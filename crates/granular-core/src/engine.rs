@@ -18,7 +18,7 @@ use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
 use crate::memory::prefetch;
-use crate::neighbours::{image_code, leave_skin, split, NeighbourLists, OWN_IMAGE};
+use crate::neighbours::{entry, image_code, leave_skin, split, NeighbourLists, OWN_IMAGE};
 use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::queue::EventQueue;
 use crate::rng::Rng;
@@ -658,13 +658,23 @@ impl Simulation {
         let centres = self.grains.flight.iter().map(|f| f.position).collect();
         let mut lists = NeighbourLists::new(skin * sigma, reach, self.size, centres, capacity);
         let grid = &self.levels.grids[0];
+        let mut near = Vec::new();
         for i in 0..n {
             let c = lists.centre[i];
             grid.for_each_neighbour(grid.cell_of(i), |j, shift| {
                 if j > i {
-                    list_if_near(&mut lists, i, c, j, Image::Shifted(shift));
+                    entry_if_near(
+                        &mut near,
+                        &lists.centre,
+                        lists.reach,
+                        c,
+                        j,
+                        Image::Shifted(shift),
+                    );
                 }
             });
+            lists.join(i, &near);
+            near.clear();
         }
         self.lists = Some(lists);
     }
@@ -1644,21 +1654,27 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if cell != grid.cell_of(i) {
             grid.move_to(i, cell);
         }
+        // The walk only reads centres, gathering the grains to list; the rows change after it.
         // Written out as in `predict`: one walk shared through a closure taking the image cost
         // 7–11% more instructions per event.
+        let mut near = std::mem::take(&mut lists.near);
+        let (centre, reach) = (lists.centre.as_slice(), lists.reach);
         let k = grid.coords(cell);
         let inside = grid.for_each_neighbour_inside(k, |j| {
             if j != i {
-                list_if_near(lists, i, p, j, Image::Own);
+                entry_if_near(&mut near, centre, reach, p, j, Image::Own);
             }
         });
         if !inside {
             grid.for_each_neighbour_at(k, |j, shift| {
                 if j != i {
-                    list_if_near(lists, i, p, j, Image::Shifted(shift));
+                    entry_if_near(&mut near, centre, reach, p, j, Image::Shifted(shift));
                 }
             });
         }
+        lists.join(i, &near);
+        near.clear();
+        lists.near = near;
         self.predict_listed(i);
     }
 
@@ -1939,23 +1955,28 @@ enum Image {
     Shifted(DVec3),
 }
 
-/// Puts grains i (centred at c) and j, seen at `image` of j's centre, on each other's lists if
-/// their centres are within the lists' reach.
+/// Adds to `near` the entry of grain j, seen at `image` of its centre, if that is within
+/// `reach` of c.
 #[inline(always)]
-fn list_if_near(lists: &mut NeighbourLists, i: usize, c: DVec3, j: usize, image: Image) {
-    let reach = lists.reach;
+fn entry_if_near(
+    near: &mut Vec<u32>,
+    centre: &[DVec3],
+    reach: f64,
+    c: DVec3,
+    j: usize,
+    image: Image,
+) {
     let (d, code) = match image {
-        Image::Own => (c - lists.centre[j], OWN_IMAGE),
+        Image::Own => (c - centre[j], OWN_IMAGE),
         Image::Shifted(shift) => {
             // A cell's shift is 0 or one period either way along each axis.
             let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
             let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
-            (c - (lists.centre[j] + shift), code)
+            (c - (centre[j] + shift), code)
         }
     };
     if d.length_squared() < reach * reach {
-        lists.push(i, j, code);
-        lists.push(j, i, 26 - code);
+        near.push(entry(j, code));
     }
 }
 

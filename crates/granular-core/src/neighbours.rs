@@ -32,6 +32,12 @@ pub fn split(entry: u32) -> (usize, usize) {
     )
 }
 
+/// The entry of the grain at place j seen at image `code`.
+#[inline(always)]
+pub fn entry(j: usize, code: usize) -> u32 {
+    j as u32 | (code as u32) << PLACE_BITS
+}
+
 /// The image code of a shift of `steps` periods (each −1, 0 or 1) along the three axes.
 #[inline]
 pub fn image_code(steps: [i32; 3]) -> usize {
@@ -54,6 +60,9 @@ pub struct NeighbourLists {
     entries: Vec<u32>,
     /// Where each grain stood when its list was built.
     pub centre: Vec<DVec3>,
+    /// Room to gather a list in while it is built again (empty between rebuilds).
+    #[serde(skip)]
+    pub near: Vec<u32>,
 }
 
 impl NeighbourLists {
@@ -81,6 +90,7 @@ impl NeighbourLists {
             len: vec![0; n],
             entries: vec![0; n * capacity],
             centre: centres,
+            near: Vec::new(),
         }
     }
 
@@ -98,9 +108,17 @@ impl NeighbourLists {
         if self.len[i] as usize == self.capacity {
             self.widen();
         }
-        self.entries[i * self.capacity + self.len[i] as usize] =
-            j as u32 | (code as u32) << PLACE_BITS;
+        self.entries[i * self.capacity + self.len[i] as usize] = entry(j, code);
         self.len[i] += 1;
+    }
+
+    /// Lists each entry of `near` on i's row, and i on each one's row at the opposite image.
+    pub fn join(&mut self, i: usize, near: &[u32]) {
+        for &e in near {
+            let (j, code) = split(e);
+            self.push(i, j, code);
+            self.push(j, i, 26 - code);
+        }
     }
 
     /// Takes j off i's list (the last neighbour takes its slot).
