@@ -121,24 +121,20 @@ impl NeighbourLists {
         }
     }
 
-    /// Takes j off i's list (the last neighbour takes its slot).
-    fn remove(&mut self, i: usize, j: usize) {
-        let start = i * self.capacity;
-        let len = self.len[i] as usize;
-        let row = &mut self.entries[start..start + len];
-        if let Some(k) = row.iter().position(|&x| (x & PLACE_MASK) as usize == j) {
-            row[k] = row[len - 1];
-            self.len[i] -= 1;
-        }
-    }
-
-    /// Takes i off the list of each of its neighbours, and empties its own.
+    /// Takes i off the list of each of its neighbours (the last entry of a row takes the
+    /// slot it leaves), and empties its own.
     pub fn detach(&mut self, i: usize) {
-        for k in 0..self.len[i] as usize {
-            let (j, _) = split(self.entries[i * self.capacity + k]);
-            self.remove(j, i);
+        let capacity = self.capacity;
+        let (len, entries) = (self.len.as_mut_slice(), self.entries.as_mut_slice());
+        for k in i * capacity..i * capacity + len[i] as usize {
+            let (j, _) = split(entries[k]);
+            let row = &mut entries[j * capacity..j * capacity + len[j] as usize];
+            if let Some(m) = row.iter().position(|&x| (x & PLACE_MASK) as usize == i) {
+                row[m] = row[row.len() - 1];
+                len[j] -= 1;
+            }
         }
-        self.len[i] = 0;
+        len[i] = 0;
     }
 
     /// Half again as much room in every row.
@@ -285,8 +281,7 @@ mod tests {
         assert_eq!(lists.check(10), Ok(()));
         assert_eq!(lists.shift[right], DVec3::new(10.0, 0.0, 0.0));
         assert_eq!(lists.shift[own], DVec3::ZERO);
-        lists.remove(0, 3);
-        lists.remove(3, 0);
+        lists.detach(3);
         let mut row: Vec<usize> = lists.of(0).iter().map(|&e| split(e).0).collect();
         row.sort_unstable();
         assert_eq!(row, [1, 2, 4, 5, 6, 7, 8, 9]);
