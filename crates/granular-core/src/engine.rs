@@ -25,6 +25,8 @@ use crate::rng::Rng;
 use crate::scene::{Change, Scene, Setting, Side, Vertical};
 
 mod checkpoint;
+#[cfg(target_arch = "x86_64")]
+mod pairs_avx2;
 
 /// Local time after which every stored time is shifted back, by whole drive periods, so that
 /// time keeps its precision over arbitrarily long runs.
@@ -832,10 +834,10 @@ impl Simulation {
     /// Runs the hot loop monomorphised for this scene.
     fn dispatch<T>(&mut self, f: impl FnOnce(&mut Dyn<'_>) -> T) -> T {
         match (self.gravity > 0.0, self.rough) {
-            (false, false) => f(&mut Dyn::A(Engine::<false, false> { sim: self })),
-            (false, true) => f(&mut Dyn::B(Engine::<false, true> { sim: self })),
-            (true, false) => f(&mut Dyn::C(Engine::<true, false> { sim: self })),
-            (true, true) => f(&mut Dyn::D(Engine::<true, true> { sim: self })),
+            (false, false) => f(&mut Dyn::A(Engine::<false, false>::new(self))),
+            (false, true) => f(&mut Dyn::B(Engine::<false, true>::new(self))),
+            (true, false) => f(&mut Dyn::C(Engine::<true, false>::new(self))),
+            (true, true) => f(&mut Dyn::D(Engine::<true, true>::new(self))),
         }
     }
 
@@ -1134,6 +1136,28 @@ impl Simulation {
 /// The engine for one combination of flight and roughness.
 struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     sim: &'a mut Simulation,
+    /// Whether the pair tests run four at a time ([`pairs_avx2`]).
+    four_wide: bool,
+    /// The periodic image shift of each image code, as neighbour lists code them.
+    image_shift: [DVec3; 32],
+    /// The grains of a cell walk, gathered for the four-wide pair tests.
+    candidates: Vec<u32>,
+}
+
+impl<'a, const GRAVITY: bool, const ROUGH: bool> Engine<'a, GRAVITY, ROUGH> {
+    fn new(sim: &'a mut Simulation) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        let four_wide = pairs_avx2::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let four_wide = false;
+        let image_shift = crate::neighbours::image_shifts(sim.size);
+        Engine {
+            sim,
+            four_wide,
+            image_shift,
+            candidates: Vec::new(),
+        }
+    }
 }
 
 enum Dyn<'a> {
@@ -1548,17 +1572,65 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
         let partners = Partners::<GRAVITY>::of(sim);
-        let inside = grid.for_each_neighbour_inside(k, |j| {
-            if j != i {
-                partners.pair_test(p, v, r, j, Image::Own, &mut best);
-            }
-        });
-        if !inside {
-            grid.for_each_neighbour_at(k, |j, shift| {
+        #[cfg(target_arch = "x86_64")]
+        let four_wide = self.four_wide;
+        #[cfg(not(target_arch = "x86_64"))]
+        let four_wide = false;
+        if four_wide {
+            // The walk gathers the grains, then the tests take them four at a time.
+            let near = &mut self.candidates;
+            near.clear();
+            let inside = grid.for_each_neighbour_inside(k, |j| {
                 if j != i {
-                    partners.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
+                    near.push(entry(j, OWN_IMAGE));
                 }
             });
+            if !inside {
+                grid.for_each_neighbour_at(k, |j, shift| {
+                    if j != i {
+                        near.push(entry(j, shift_code(shift)));
+                    }
+                });
+            }
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the processor has AVX2, and every gathered entry names a grain of this
+            // simulation with an image code below 27.
+            unsafe {
+                if inside {
+                    pairs_avx2::pair_tests::<GRAVITY, false>(
+                        &partners,
+                        &self.image_shift,
+                        near,
+                        p,
+                        v,
+                        r,
+                        &mut best,
+                    );
+                } else {
+                    pairs_avx2::pair_tests::<GRAVITY, true>(
+                        &partners,
+                        &self.image_shift,
+                        near,
+                        p,
+                        v,
+                        r,
+                        &mut best,
+                    );
+                }
+            }
+        } else {
+            let inside = grid.for_each_neighbour_inside(k, |j| {
+                if j != i {
+                    partners.pair_test(p, v, r, j, Image::Own, &mut best);
+                }
+            });
+            if !inside {
+                grid.for_each_neighbour_at(k, |j, shift| {
+                    if j != i {
+                        partners.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
+                    }
+                });
+            }
         }
         if sim.levels.grids.len() > 1 {
             let (lo, hi) = grid.bounds(cell);
@@ -1618,6 +1690,25 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             time: sim.now + leave_skin(p - lists.centre[i], v, lists.skin),
             kind: Kind::Rebuild,
         };
+        #[cfg(target_arch = "x86_64")]
+        if self.four_wide {
+            // SAFETY: the processor has AVX2, and every listed entry names a grain of this
+            // simulation with an image code below 27.
+            unsafe {
+                pairs_avx2::pair_tests::<GRAVITY, true>(
+                    &Partners::<GRAVITY>::of(sim),
+                    &lists.shift,
+                    lists.of(i),
+                    p,
+                    v,
+                    r,
+                    &mut best,
+                );
+            }
+            self.sim.events[i] = best.into();
+            self.sim.queue.schedule(i, best.time);
+            return;
+        }
         let partners = Partners::<GRAVITY>::of(sim);
         for &entry in lists.of(i) {
             let (j, code) = split(entry);
@@ -1955,6 +2046,14 @@ enum Image {
     Shifted(DVec3),
 }
 
+/// The image code of a cell's periodic shift, which is 0 or one period either way along each
+/// axis.
+#[inline(always)]
+fn shift_code(shift: DVec3) -> usize {
+    let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+    image_code([step(shift.x), step(shift.y), step(shift.z)])
+}
+
 /// Adds to `near` the entry of grain j, seen at `image` of its centre, if that is within
 /// `reach` of c.
 #[inline(always)]
@@ -1968,12 +2067,7 @@ fn entry_if_near(
 ) {
     let (d, code) = match image {
         Image::Own => (c - centre[j], OWN_IMAGE),
-        Image::Shifted(shift) => {
-            // A cell's shift is 0 or one period either way along each axis.
-            let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
-            let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
-            (c - (centre[j] + shift), code)
-        }
+        Image::Shifted(shift) => (c - (centre[j] + shift), shift_code(shift)),
     };
     if d.length_squared() < reach * reach {
         near.push(entry(j, code));

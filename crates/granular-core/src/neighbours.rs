@@ -44,6 +44,17 @@ pub fn image_code(steps: [i32; 3]) -> usize {
     ((steps[0] + 1) + 3 * (steps[1] + 1) + 9 * (steps[2] + 1)) as usize
 }
 
+/// The shift of each image code in a periodic box of `size` (room for every 5-bit code, so
+/// that looking one up needs no bounds check; codes above 26 are never made).
+pub fn image_shifts(size: DVec3) -> [DVec3; 32] {
+    let mut shift = [DVec3::ZERO; 32];
+    for (code, s) in shift.iter_mut().take(27).enumerate() {
+        let step = |k: usize| (k % 3) as f64 - 1.0;
+        *s = DVec3::new(step(code), step(code / 3), step(code / 9)) * size;
+    }
+    shift
+}
+
 /// Every grain's neighbours, in rows of `capacity` entries (places in storage order, with
 /// the image each is seen at).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -77,15 +88,10 @@ impl NeighbourLists {
     ) -> NeighbourLists {
         let n = centres.len();
         let capacity = capacity.max(4);
-        let mut shift = [DVec3::ZERO; 32];
-        for (code, s) in shift.iter_mut().take(27).enumerate() {
-            let step = |k: usize| (k % 3) as f64 - 1.0;
-            *s = DVec3::new(step(code), step(code / 3), step(code / 9)) * size;
-        }
         NeighbourLists {
             skin,
             reach,
-            shift,
+            shift: image_shifts(size),
             capacity,
             len: vec![0; n],
             entries: vec![0; n * capacity],

@@ -1,0 +1,354 @@
+//! The pair test of [`Partners::pair_test`] run on four neighbours at once with AVX2: over a
+//! grain's neighbour list, or over the grains of its 27 cells gathered first. It is most of
+//! the work of an event.
+//!
+//! Every lane does the scalar test's operations in the scalar test's order (no fused
+//! multiply-add; the square root and division are IEEE's), so each lane's contact time is bit
+//! for bit the scalar one. Lanes are then taken in list order against the best event so far, as
+//! the scalar loop takes them. Only the square-root-saving cut (a pair that cannot beat the best
+//! event so far) uses the best event of when the four started: a weaker cut, which lets more
+//! pairs reach the square root but never lets one through that could not win, so the event
+//! chosen is the scalar loop's.
+
+use std::arch::x86_64::*;
+use std::mem::offset_of;
+
+use glam::DVec3;
+
+use super::{Event, Flight, Kind, Partners};
+use crate::neighbours::split;
+
+/// Whether this processor runs the four-wide test (checked once and remembered by std).
+#[inline]
+pub(super) fn available() -> bool {
+    is_x86_feature_detected!("avx2")
+}
+
+/// Offsets of a flight record's fields in f64 words, for gathers.
+const WORDS: i64 = (std::mem::size_of::<Flight>() / 8) as i64;
+const POSITION: i64 = (offset_of!(Flight, position) / 8) as i64;
+const TIME: i64 = (offset_of!(Flight, t) / 8) as i64;
+const VELOCITY: i64 = (offset_of!(Flight, velocity) / 8) as i64;
+const RADIUS: i64 = (offset_of!(Flight, radius) / 8) as i64;
+const _: () = assert!(std::mem::size_of::<Flight>() % 8 == 0);
+const _: () = assert!(std::mem::size_of::<DVec3>() == 24);
+
+/// The pair test of a grain (at p with velocity v and radius r, now) against every entry (a
+/// grain and the image it is seen at, as on a neighbour list), four at a time and the rest one
+/// by one, keeping the earliest contact in `best`. Without `SHIFTED` every entry is seen at
+/// its own position and `shift` is not read.
+///
+/// # Safety
+/// The processor must support AVX2 ([`available`]), and every entry must name a grain of
+/// `partners` with an image code below 32.
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
+    partners: &Partners<'_, GRAVITY>,
+    shift: &[DVec3; 32],
+    entries: &[u32],
+    p: DVec3,
+    v: DVec3,
+    r: f64,
+    best: &mut Event,
+) {
+    let now = partners.now;
+    let flight = partners.flight.as_ptr() as *const f64;
+    let shifts = shift.as_ptr() as *const f64;
+    // Macros rather than closures, so that everything is compiled with AVX2.
+    macro_rules! splat {
+        ($x:expr) => {
+            _mm256_set1_pd($x)
+        };
+    }
+    macro_rules! dot {
+        ($ax:expr, $ay:expr, $az:expr, $bx:expr, $by:expr, $bz:expr) => {
+            _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd($ax, $bx), _mm256_mul_pd($ay, $by)),
+                _mm256_mul_pd($az, $bz),
+            )
+        };
+    }
+    let (px, py, pz) = (splat!(p.x), splat!(p.y), splat!(p.z));
+    let (vx, vy, vz) = (splat!(v.x), splat!(v.y), splat!(v.z));
+    let (now4, r4) = (splat!(now), splat!(r));
+    let (zero, minus_two, slack) = (splat!(0.0), splat!(-2.0), splat!(1.0 + 1e-12));
+    let sign = splat!(-0.0);
+    let (g, half_g) = (splat!(partners.gravity), splat!(0.5 * partners.gravity));
+    let mut groups = entries.chunks_exact(4);
+    for group in &mut groups {
+        let mut j = [0usize; 4];
+        let mut code = [0usize; 4];
+        for k in 0..4 {
+            (j[k], code[k]) = split(group[k]);
+        }
+        let record = _mm256_set_epi64x(
+            j[3] as i64 * WORDS,
+            j[2] as i64 * WORDS,
+            j[1] as i64 * WORDS,
+            j[0] as i64 * WORDS,
+        );
+        let image = _mm256_set_epi64x(
+            code[3] as i64 * 3,
+            code[2] as i64 * 3,
+            code[1] as i64 * 3,
+            code[0] as i64 * 3,
+        );
+        macro_rules! field {
+            ($offset:expr) => {
+                _mm256_i64gather_pd::<8>(
+                    flight,
+                    _mm256_add_epi64(record, _mm256_set1_epi64x($offset)),
+                )
+            };
+        }
+        macro_rules! shifted {
+            ($axis:expr) => {
+                _mm256_i64gather_pd::<8>(shifts, _mm256_add_epi64(image, _mm256_set1_epi64x($axis)))
+            };
+        }
+        // The partners now: position + velocity·(now − t), and under gravity its fall.
+        let age = _mm256_sub_pd(now4, field!(TIME));
+        let (wx, wy, mut wz) = (field!(VELOCITY), field!(VELOCITY + 1), field!(VELOCITY + 2));
+        let qx = _mm256_add_pd(field!(POSITION), _mm256_mul_pd(wx, age));
+        let qy = _mm256_add_pd(field!(POSITION + 1), _mm256_mul_pd(wy, age));
+        let mut qz = _mm256_add_pd(field!(POSITION + 2), _mm256_mul_pd(wz, age));
+        if GRAVITY {
+            let fall = _mm256_mul_pd(_mm256_mul_pd(half_g, age), age);
+            qz = _mm256_sub_pd(qz, fall);
+            wz = _mm256_sub_pd(wz, _mm256_mul_pd(g, age));
+        }
+        let (drx, dry, drz) = if SHIFTED {
+            (
+                _mm256_sub_pd(px, _mm256_add_pd(qx, shifted!(0))),
+                _mm256_sub_pd(py, _mm256_add_pd(qy, shifted!(1))),
+                _mm256_sub_pd(pz, _mm256_add_pd(qz, shifted!(2))),
+            )
+        } else {
+            (
+                _mm256_sub_pd(px, qx),
+                _mm256_sub_pd(py, qy),
+                _mm256_sub_pd(pz, qz),
+            )
+        };
+        let (dvx, dvy, dvz) = (
+            _mm256_sub_pd(vx, wx),
+            _mm256_sub_pd(vy, wy),
+            _mm256_sub_pd(vz, wz),
+        );
+        let b = dot!(drx, dry, drz, dvx, dvy, dvz);
+        let approaching = _mm256_cmp_pd::<_CMP_LT_OQ>(b, zero);
+        if _mm256_movemask_pd(approaching) == 0 {
+            continue;
+        }
+        let contact = _mm256_add_pd(r4, field!(RADIUS));
+        let c = _mm256_sub_pd(
+            dot!(drx, dry, drz, drx, dry, drz),
+            _mm256_mul_pd(contact, contact),
+        );
+        let bound = _mm256_mul_pd(
+            _mm256_mul_pd(_mm256_mul_pd(minus_two, b), splat!(best.time - now)),
+            slack,
+        );
+        let may_win = _mm256_cmp_pd::<_CMP_NGT_UQ>(c, bound);
+        let touching = _mm256_cmp_pd::<_CMP_LE_OQ>(c, zero);
+        let a = dot!(dvx, dvy, dvz, dvx, dvy, dvz);
+        let disc = _mm256_sub_pd(_mm256_mul_pd(b, b), _mm256_mul_pd(a, c));
+        let real = _mm256_cmp_pd::<_CMP_NLT_UQ>(disc, zero);
+        let ahead = _mm256_div_pd(
+            c,
+            _mm256_add_pd(_mm256_xor_pd(b, sign), _mm256_sqrt_pd(disc)),
+        );
+        let dt = _mm256_blendv_pd(ahead, zero, touching);
+        let found = _mm256_and_pd(
+            _mm256_and_pd(approaching, may_win),
+            _mm256_or_pd(touching, real),
+        );
+        let mut mask = _mm256_movemask_pd(found);
+        if mask == 0 {
+            continue;
+        }
+        let mut t = [0.0f64; 4];
+        _mm256_storeu_pd(t.as_mut_ptr(), _mm256_add_pd(now4, dt));
+        while mask != 0 {
+            let k = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            if t[k] < best.time && t[k] < partners.events[j[k]].time {
+                *best = Event {
+                    time: t[k],
+                    kind: Kind::Pair {
+                        partner: j[k] as u32,
+                        partner_counter: partners.counter[j[k]],
+                    },
+                };
+            }
+        }
+    }
+    for &entry in groups.remainder() {
+        let (j, code) = split(entry);
+        let image = if SHIFTED {
+            super::Image::Shifted(shift[code & 31])
+        } else {
+            super::Image::Own
+        };
+        partners.pair_test(p, v, r, j, image, best);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::{PackedEvent, NO_EVENT};
+    use crate::neighbours::{entry, image_shifts};
+    use crate::rng::Rng;
+
+    /// The scalar loop the four-wide tests stand in for.
+    fn one_by_one<const GRAVITY: bool>(
+        partners: &Partners<'_, GRAVITY>,
+        shift: &[DVec3; 32],
+        entries: &[u32],
+        shifted: bool,
+        (p, v, r): (DVec3, DVec3, f64),
+        best: &mut Event,
+    ) {
+        for &e in entries {
+            let (j, code) = split(e);
+            let image = if shifted {
+                super::super::Image::Shifted(shift[code])
+            } else {
+                super::super::Image::Own
+            };
+            partners.pair_test(p, v, r, j, image, best);
+        }
+    }
+
+    /// Crowds of grains around one, at all ages, some touching it, some partners with earlier
+    /// events of their own, and a best event so far that is sometimes beaten: the four-wide
+    /// tests must pick the scalar loop's event, bit for bit, with and without gravity and
+    /// periodic images.
+    #[test]
+    fn four_at_a_time_pick_the_event_one_at_a_time_picks() {
+        if !available() {
+            return;
+        }
+        let mut rng = Rng::new(11);
+        let size = DVec3::new(7.0, 8.0, 9.0);
+        let shift = image_shifts(size);
+        let mut found = 0;
+        for trial in 0..4000 {
+            let n = 1 + trial % 23;
+            let mut u = |a: f64, b: f64| a + (b - a) * rng.uniform();
+            let shifted = trial % 3 == 0;
+            let codes: Vec<usize> = (0..=n)
+                .map(|_| {
+                    if shifted {
+                        (u(0.0, 27.0) as usize).min(26)
+                    } else {
+                        13
+                    }
+                })
+                .collect();
+            // Each partner stands where the image it is listed at brings it near grain 0.
+            let flight: Vec<Flight> = (0..=n)
+                .map(|j| Flight {
+                    position: DVec3::new(u(-1.6, 1.6), u(-1.6, 1.6), u(-1.6, 1.6))
+                        - if j > 0 { shift[codes[j]] } else { DVec3::ZERO },
+                    t: u(-0.5, 0.0),
+                    velocity: DVec3::new(u(-2.0, 2.0), u(-2.0, 2.0), u(-2.0, 2.0)),
+                    radius: u(0.3, 0.6),
+                })
+                .collect();
+            let counter: Vec<u32> = (0..=n as u32).map(|k| k * 7).collect();
+            let events: Vec<PackedEvent> = (0..=n)
+                .map(|_| {
+                    let mut e = NO_EVENT;
+                    if u(0.0, 1.0) < 0.3 {
+                        e.time = u(0.0, 0.4);
+                    }
+                    e.into()
+                })
+                .collect();
+            let entries: Vec<u32> = (1..=n).map(|j| entry(j, codes[j])).collect();
+            let f0 = flight[0];
+            let (p, v, r) = (f0.position, f0.velocity, f0.radius);
+            let start = if trial % 4 == 0 {
+                NO_EVENT
+            } else {
+                Event {
+                    time: u(0.0, 0.5),
+                    kind: Kind::Plate,
+                }
+            };
+            for gravity in [0.0, 1.0] {
+                let run = |four: bool| {
+                    let mut best = start;
+                    if gravity == 0.0 {
+                        let partners = Partners::<false> {
+                            flight: &flight,
+                            counter: &counter,
+                            events: &events,
+                            now: 0.0,
+                            gravity,
+                        };
+                        match (four, shifted) {
+                            // SAFETY: AVX2 is available; entries name grains 1..=n, codes < 27.
+                            (true, true) => unsafe {
+                                pair_tests::<false, true>(
+                                    &partners, &shift, &entries, p, v, r, &mut best,
+                                )
+                            },
+                            (true, false) => unsafe {
+                                pair_tests::<false, false>(
+                                    &partners, &shift, &entries, p, v, r, &mut best,
+                                )
+                            },
+                            _ => one_by_one(
+                                &partners,
+                                &shift,
+                                &entries,
+                                shifted,
+                                (p, v, r),
+                                &mut best,
+                            ),
+                        }
+                    } else {
+                        let partners = Partners::<true> {
+                            flight: &flight,
+                            counter: &counter,
+                            events: &events,
+                            now: 0.0,
+                            gravity,
+                        };
+                        match (four, shifted) {
+                            // SAFETY: as above.
+                            (true, true) => unsafe {
+                                pair_tests::<true, true>(
+                                    &partners, &shift, &entries, p, v, r, &mut best,
+                                )
+                            },
+                            (true, false) => unsafe {
+                                pair_tests::<true, false>(
+                                    &partners, &shift, &entries, p, v, r, &mut best,
+                                )
+                            },
+                            _ => one_by_one(
+                                &partners,
+                                &shift,
+                                &entries,
+                                shifted,
+                                (p, v, r),
+                                &mut best,
+                            ),
+                        }
+                    }
+                    best
+                };
+                let (scalar, wide) = (run(false), run(true));
+                assert_eq!(scalar.time.to_bits(), wide.time.to_bits(), "trial {trial}");
+                assert_eq!(scalar.kind, wide.kind, "trial {trial}");
+                found += matches!(scalar.kind, Kind::Pair { .. }) as usize;
+            }
+        }
+        // The trials must find contacts often, or they test little.
+        assert!(found > 2000, "{found} contacts found");
+    }
+}
