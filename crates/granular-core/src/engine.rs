@@ -1139,6 +1139,7 @@ struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     /// Whether the pair tests run four at a time ([`pairs_avx2`]).
     four_wide: bool,
     /// The periodic image shift of each image code, as neighbour lists code them.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     image_shift: [DVec3; 32],
     /// The grains of a cell walk, gathered for the four-wide pair tests.
     candidates: Vec<u32>,
