@@ -658,7 +658,7 @@ impl Simulation {
         let reach = sigma * (1.0 + 2.0 * skin);
         let capacity = NeighbourLists::capacity_for(self.scene.packing_fraction(), reach / sigma);
         let centres = self.grains.flight.iter().map(|f| f.position).collect();
-        let mut lists = NeighbourLists::new(skin * sigma, reach, self.size, centres, capacity);
+        let mut lists = NeighbourLists::new(skin * sigma, reach, centres, capacity);
         let grid = &self.levels.grids[0];
         let mut near = Vec::new();
         for i in 0..n {
@@ -1138,10 +1138,10 @@ struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     sim: &'a mut Simulation,
     /// Whether the pair tests run four at a time ([`pairs_avx2`]).
     four_wide: bool,
-    /// The periodic image shift of each image code, as neighbour lists code them.
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    /// The periodic image shift of each image code, as neighbour lists and gathered cell
+    /// walks code them.
     image_shift: [DVec3; 32],
-    /// The grains of a cell walk, gathered for the four-wide pair tests.
+    /// Entries gathered by a cell walk: for the four-wide pair tests, or for a list rebuild.
     candidates: Vec<u32>,
 }
 
@@ -1573,11 +1573,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
         let partners = Partners::<GRAVITY>::of(sim);
-        #[cfg(target_arch = "x86_64")]
-        let four_wide = self.four_wide;
-        #[cfg(not(target_arch = "x86_64"))]
-        let four_wide = false;
-        if four_wide {
+        if self.four_wide {
             // The walk gathers the grains, then the tests take them four at a time.
             let near = &mut self.candidates;
             near.clear();
@@ -1597,27 +1593,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             // SAFETY: the processor has AVX2, and every gathered entry names a grain of this
             // simulation with an image code below 27.
             unsafe {
-                if inside {
-                    pairs_avx2::pair_tests::<GRAVITY, false>(
-                        &partners,
-                        &self.image_shift,
-                        near,
-                        p,
-                        v,
-                        r,
-                        &mut best,
-                    );
+                let tests = if inside {
+                    pairs_avx2::pair_tests::<GRAVITY, false>
                 } else {
-                    pairs_avx2::pair_tests::<GRAVITY, true>(
-                        &partners,
-                        &self.image_shift,
-                        near,
-                        p,
-                        v,
-                        r,
-                        &mut best,
-                    );
-                }
+                    pairs_avx2::pair_tests::<GRAVITY, true>
+                };
+                tests(&partners, &self.image_shift, near, p, v, r, &mut best);
             }
         } else {
             let inside = grid.for_each_neighbour_inside(k, |j| {
@@ -1691,14 +1672,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             time: sim.now + leave_skin(p - lists.centre[i], v, lists.skin),
             kind: Kind::Rebuild,
         };
-        #[cfg(target_arch = "x86_64")]
+        let partners = Partners::<GRAVITY>::of(sim);
         if self.four_wide {
+            #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2, and every listed entry names a grain of this
             // simulation with an image code below 27.
             unsafe {
                 pairs_avx2::pair_tests::<GRAVITY, true>(
-                    &Partners::<GRAVITY>::of(sim),
-                    &lists.shift,
+                    &partners,
+                    &self.image_shift,
                     lists.of(i),
                     p,
                     v,
@@ -1706,16 +1688,13 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     &mut best,
                 );
             }
-            self.sim.events[i] = best.into();
-            self.sim.queue.schedule(i, best.time);
-            return;
-        }
-        let partners = Partners::<GRAVITY>::of(sim);
-        for &entry in lists.of(i) {
-            let (j, code) = split(entry);
-            // Adding the zero shift of the own image costs less than choosing not to.
-            let image = Image::Shifted(lists.shift[code & 31]);
-            partners.pair_test(p, v, r, j, image, &mut best);
+        } else {
+            for &entry in lists.of(i) {
+                let (j, code) = split(entry);
+                // Adding the zero shift of the own image costs less than choosing not to.
+                let image = Image::Shifted(self.image_shift[code & 31]);
+                partners.pair_test(p, v, r, j, image, &mut best);
+            }
         }
         self.sim.events[i] = best.into();
         self.sim.queue.schedule(i, best.time);
@@ -1749,24 +1728,23 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         // The walk only reads centres, gathering the grains to list; the rows change after it.
         // Written out as in `predict`: one walk shared through a closure taking the image cost
         // 7–11% more instructions per event.
-        let mut near = std::mem::take(&mut lists.near);
+        let near = &mut self.candidates;
+        near.clear();
         let (centre, reach) = (lists.centre.as_slice(), lists.reach);
         let k = grid.coords(cell);
         let inside = grid.for_each_neighbour_inside(k, |j| {
             if j != i {
-                entry_if_near(&mut near, centre, reach, p, j, Image::Own);
+                entry_if_near(near, centre, reach, p, j, Image::Own);
             }
         });
         if !inside {
             grid.for_each_neighbour_at(k, |j, shift| {
                 if j != i {
-                    entry_if_near(&mut near, centre, reach, p, j, Image::Shifted(shift));
+                    entry_if_near(near, centre, reach, p, j, Image::Shifted(shift));
                 }
             });
         }
-        lists.join(i, &near);
-        near.clear();
-        lists.near = near;
+        lists.join(i, near);
         self.predict_listed(i);
     }
 

@@ -63,40 +63,26 @@ pub struct NeighbourLists {
     pub skin: f64,
     /// Centres closer than this are listed: the largest diameter and two skins.
     pub reach: f64,
-    /// The shift of each image code (room for every 5-bit code, so that looking one up needs
-    /// no bounds check; codes above 26 are never made).
-    pub shift: [DVec3; 32],
     capacity: usize,
     len: Vec<u32>,
     entries: Vec<u32>,
     /// Where each grain stood when its list was built.
     pub centre: Vec<DVec3>,
-    /// Room to gather a list in while it is built again (empty between rebuilds).
-    #[serde(skip)]
-    pub near: Vec<u32>,
 }
 
 impl NeighbourLists {
-    /// Empty lists for grains centred at `centres` in a periodic box of `size`, room for
-    /// `capacity` neighbours each.
-    pub fn new(
-        skin: f64,
-        reach: f64,
-        size: DVec3,
-        centres: Vec<DVec3>,
-        capacity: usize,
-    ) -> NeighbourLists {
+    /// Empty lists for grains centred at `centres`, room for `capacity` neighbours each. An
+    /// entry's image code reads as a shift through [`image_shifts`] of the box.
+    pub fn new(skin: f64, reach: f64, centres: Vec<DVec3>, capacity: usize) -> NeighbourLists {
         let n = centres.len();
         let capacity = capacity.max(4);
         NeighbourLists {
             skin,
             reach,
-            shift: image_shifts(size),
             capacity,
             len: vec![0; n],
             entries: vec![0; n * capacity],
             centre: centres,
-            near: Vec::new(),
         }
     }
 
@@ -276,7 +262,8 @@ mod tests {
 
     #[test]
     fn rows_grow_keep_their_neighbours_and_follow_a_relabelling() {
-        let mut lists = NeighbourLists::new(0.1, 1.2, DVec3::splat(10.0), vec![DVec3::ZERO; 10], 4);
+        let mut lists = NeighbourLists::new(0.1, 1.2, vec![DVec3::ZERO; 10], 4);
+        let shift = image_shifts(DVec3::splat(10.0));
         let (own, right, left) = (OWN_IMAGE, image_code([1, 0, 0]), image_code([-1, 0, 0]));
         for j in 1..10 {
             lists.push(0, j, own);
@@ -285,8 +272,8 @@ mod tests {
         lists.push(2, 7, right);
         lists.push(7, 2, left);
         assert_eq!(lists.check(10), Ok(()));
-        assert_eq!(lists.shift[right], DVec3::new(10.0, 0.0, 0.0));
-        assert_eq!(lists.shift[own], DVec3::ZERO);
+        assert_eq!(shift[right], DVec3::new(10.0, 0.0, 0.0));
+        assert_eq!(shift[own], DVec3::ZERO);
         lists.detach(3);
         let mut row: Vec<usize> = lists.of(0).iter().map(|&e| split(e).0).collect();
         row.sort_unstable();

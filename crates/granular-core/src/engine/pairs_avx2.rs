@@ -201,15 +201,25 @@ mod tests {
     use crate::neighbours::{entry, image_shifts};
     use crate::rng::Rng;
 
-    /// The scalar loop the four-wide tests stand in for.
-    fn one_by_one<const GRAVITY: bool>(
-        partners: &Partners<'_, GRAVITY>,
+    /// The event the scalar loop picks from `entries`, and the event the four-wide tests pick,
+    /// at time 0 among grains of these flights, counters and events.
+    fn both_ways<const GRAVITY: bool>(
+        (flight, counter, events): (&[Flight], &[u32], &[PackedEvent]),
+        gravity: f64,
         shift: &[DVec3; 32],
         entries: &[u32],
         shifted: bool,
         (p, v, r): (DVec3, DVec3, f64),
-        best: &mut Event,
-    ) {
+        start: Event,
+    ) -> (Event, Event) {
+        let partners = &Partners::<GRAVITY> {
+            flight,
+            counter,
+            events,
+            now: 0.0,
+            gravity,
+        };
+        let mut scalar = start;
         for &e in entries {
             let (j, code) = split(e);
             let image = if shifted {
@@ -217,8 +227,17 @@ mod tests {
             } else {
                 super::super::Image::Own
             };
-            partners.pair_test(p, v, r, j, image, best);
+            partners.pair_test(p, v, r, j, image, &mut scalar);
         }
+        let mut wide = start;
+        let tests = if shifted {
+            pair_tests::<GRAVITY, true>
+        } else {
+            pair_tests::<GRAVITY, false>
+        };
+        // SAFETY: the caller has checked AVX2; entries name grains of `partners`, codes < 27.
+        unsafe { tests(partners, shift, entries, p, v, r, &mut wide) };
+        (scalar, wide)
     }
 
     /// Crowds of grains around one, at all ages, some touching it, some partners with earlier
@@ -279,70 +298,13 @@ mod tests {
                 }
             };
             for gravity in [0.0, 1.0] {
-                let run = |four: bool| {
-                    let mut best = start;
-                    if gravity == 0.0 {
-                        let partners = Partners::<false> {
-                            flight: &flight,
-                            counter: &counter,
-                            events: &events,
-                            now: 0.0,
-                            gravity,
-                        };
-                        match (four, shifted) {
-                            // SAFETY: AVX2 is available; entries name grains 1..=n, codes < 27.
-                            (true, true) => unsafe {
-                                pair_tests::<false, true>(
-                                    &partners, &shift, &entries, p, v, r, &mut best,
-                                )
-                            },
-                            (true, false) => unsafe {
-                                pair_tests::<false, false>(
-                                    &partners, &shift, &entries, p, v, r, &mut best,
-                                )
-                            },
-                            _ => one_by_one(
-                                &partners,
-                                &shift,
-                                &entries,
-                                shifted,
-                                (p, v, r),
-                                &mut best,
-                            ),
-                        }
-                    } else {
-                        let partners = Partners::<true> {
-                            flight: &flight,
-                            counter: &counter,
-                            events: &events,
-                            now: 0.0,
-                            gravity,
-                        };
-                        match (four, shifted) {
-                            // SAFETY: as above.
-                            (true, true) => unsafe {
-                                pair_tests::<true, true>(
-                                    &partners, &shift, &entries, p, v, r, &mut best,
-                                )
-                            },
-                            (true, false) => unsafe {
-                                pair_tests::<true, false>(
-                                    &partners, &shift, &entries, p, v, r, &mut best,
-                                )
-                            },
-                            _ => one_by_one(
-                                &partners,
-                                &shift,
-                                &entries,
-                                shifted,
-                                (p, v, r),
-                                &mut best,
-                            ),
-                        }
-                    }
-                    best
+                let grains = (&flight[..], &counter[..], &events[..]);
+                let grain = (p, v, r);
+                let (scalar, wide) = if gravity == 0.0 {
+                    both_ways::<false>(grains, gravity, &shift, &entries, shifted, grain, start)
+                } else {
+                    both_ways::<true>(grains, gravity, &shift, &entries, shifted, grain, start)
                 };
-                let (scalar, wide) = (run(false), run(true));
                 assert_eq!(scalar.time.to_bits(), wide.time.to_bits(), "trial {trial}");
                 assert_eq!(scalar.kind, wide.kind, "trial {trial}");
                 found += matches!(scalar.kind, Kind::Pair { .. }) as usize;
