@@ -6,6 +6,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::neighbours::{entry, image_code};
 use crate::scene::{Scene, Side, Vertical};
 
 pub const NONE: u32 = u32::MAX;
@@ -243,6 +244,146 @@ impl Grid {
         true
     }
 
+    /// Writes into `near[..len]` the entry (as on a neighbour list: the grain and the image it
+    /// is seen at) of every grain in the 27 cells around the cell with coordinates `k`, in the
+    /// order of [`Grid::for_each_neighbour_at`], and returns `len` and whether every entry is
+    /// seen at its own image. `near` is only lengthened; what lies past `len` is left over.
+    ///
+    /// Grain `i` itself, which must be in the middle cell, is left out only where some entry
+    /// is seen at another image. Among grains seen at their own images it stays: the pair test
+    /// finds a grain and itself at zero separation and zero relative velocity, not
+    /// approaching, and rejects it at the first comparison, which costs less than a
+    /// comparison for every grain gathered.
+    ///
+    /// A cell's first three grains are read and written without branching on whether they
+    /// are there, and only a fourth takes a branch: the number of grains in a cell is as good
+    /// as random, and a walk that branches on it mispredicts about once a cell. Away from the
+    /// grid's faces a row of three cells is read at once: its three heads, their successors
+    /// and theirs, each three by one gather.
+    ///
+    /// # Safety
+    /// The processor must support AVX2, and `i` must be a grain of this grid.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn gather_around(
+        &self,
+        k: [usize; 3],
+        i: usize,
+        near: &mut Vec<u32>,
+    ) -> (usize, bool) {
+        if near.len() < 128 {
+            near.resize(128, 0);
+        }
+        loop {
+            // SAFETY: as this function's.
+            if let Some(gathered) = unsafe { self.try_gather_around(k, i as u32, near) } {
+                return gathered;
+            }
+            near.resize(2 * near.len(), 0);
+        }
+    }
+
+    /// [`Grid::gather_around`] into `out`, or `None` if it has too little room.
+    ///
+    /// # Safety
+    /// As [`Grid::gather_around`].
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn try_gather_around(
+        &self,
+        k: [usize; 3],
+        i: u32,
+        out: &mut [u32],
+    ) -> Option<(usize, bool)> {
+        use std::arch::x86_64::*;
+        let [nx, ny, nz] = [self.axes[0].count, self.axes[1].count, self.axes[2].count];
+        let (head, next) = (self.head.as_slice(), self.next.as_slice());
+        let mut len = 0;
+        if k[0] > 0 && k[0] + 1 < nx && k[1] > 0 && k[1] + 1 < ny && k[2] > 0 && k[2] + 1 < nz {
+            let layer = nx * ny;
+            let corner = (k[0] - 1) + nx * (k[1] - 1) + layer * (k[2] - 1);
+            let none = _mm_set1_epi32(-1);
+            let first_three = _mm_set_epi32(0, -1, -1, -1);
+            let links = next.as_ptr() as *const i32;
+            for dz in 0..3 {
+                for dy in 0..3 {
+                    let row = corner + dz * layer + dy * nx;
+                    if len + 12 > out.len() {
+                        return None;
+                    }
+                    // Lanes 0–2: the row's cells; lane 3 is empty. Each lane's grains are
+                    // h, then a (h's successor), then b; a lane's NONE stays NONE.
+                    // SAFETY: the row's three cells are in the grid (k is inside it), and the
+                    // masked load reads only them.
+                    let h = unsafe {
+                        _mm_or_si128(
+                            _mm_maskload_epi32(head.as_ptr().add(row) as *const i32, first_three),
+                            _mm_andnot_si128(first_three, none),
+                        )
+                    };
+                    let has = |x: __m128i| _mm_xor_si128(_mm_cmpeq_epi32(x, none), none);
+                    let h_in = has(h);
+                    // SAFETY: only lanes holding a grain (below next.len()) are loaded.
+                    let a = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, h, h_in) };
+                    let a_in = has(a);
+                    // SAFETY: as above.
+                    let b = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, a, a_in) };
+                    let b_in = has(b);
+                    if _mm_movemask_ps(_mm_castsi128_ps(b_in)) != 0 {
+                        // Some cell holds a third grain: if one holds a fourth, the row is
+                        // walked cell by cell.
+                        let third: [u32; 4] = std::mem::transmute(b);
+                        if third.iter().any(|&j| j != NONE && next[j as usize] != NONE) {
+                            for c in row..row + 3 {
+                                len = gather_cell(head, next, c, NONE, 0, out, len)?;
+                            }
+                            continue;
+                        }
+                    }
+                    // Grains per cell: minus the sum of the all-ones masks.
+                    let count = _mm_sub_epi32(
+                        _mm_setzero_si128(),
+                        _mm_add_epi32(_mm_add_epi32(h_in, a_in), b_in),
+                    );
+                    // Transposed: cell c's lane holds (h, a, b, NONE), its grains first.
+                    let (ha_lo, bn_lo) = (_mm_unpacklo_epi32(h, a), _mm_unpacklo_epi32(b, none));
+                    let (ha_hi, bn_hi) = (_mm_unpackhi_epi32(h, a), _mm_unpackhi_epi32(b, none));
+                    let cells = [
+                        _mm_unpacklo_epi64(ha_lo, bn_lo),
+                        _mm_unpackhi_epi64(ha_lo, bn_lo),
+                        _mm_unpacklo_epi64(ha_hi, bn_hi),
+                    ];
+                    let counts: [u32; 4] = std::mem::transmute(count);
+                    for (grains, n) in cells.into_iter().zip(counts) {
+                        // SAFETY: len + 4 ≤ out.len(): the row adds at most 9.
+                        unsafe {
+                            _mm_storeu_si128(out.as_mut_ptr().add(len) as *mut __m128i, grains)
+                        };
+                        len += n as usize;
+                    }
+                }
+            }
+            return Some((len, true));
+        }
+        let (x, y, z) = (
+            self.around(0, k[0], 1),
+            self.around(1, k[1], nx),
+            self.around(2, k[2], nx * self.axes[1].count),
+        );
+        let step = |s: f64| (s > 0.0) as i32 - (s < 0.0) as i32;
+        for iz in 0..z.len {
+            for iy in 0..y.len {
+                let row = z.offset[iz] + y.offset[iy];
+                for ix in 0..x.len {
+                    let steps = [step(x.shift[ix]), step(y.shift[iy]), step(z.shift[iz])];
+                    let image = entry(0, image_code(steps));
+                    len = gather_cell(head, next, row + x.offset[ix], i, image, out, len)?;
+                }
+            }
+        }
+        Some((len, false))
+    }
+
     /// Calls `f(j)` for the first grain of each of the 27 cells around the cell with coordinates
     /// `k`, and starts loading the link to each one's successor: enough to prefetch a
     /// neighbourhood without waiting on its lists.
@@ -339,6 +480,51 @@ impl Grid {
         }
         around
     }
+}
+
+/// Writes from `out[len]` on the entries of cell `c`'s grains but `skip` (NONE: none), with
+/// the image bits `image`, and returns the new length, or `None` if `out` has too little room.
+#[inline(always)]
+fn gather_cell(
+    head: &[u32],
+    next: &[u32],
+    c: usize,
+    skip: u32,
+    image: u32,
+    out: &mut [u32],
+    mut len: usize,
+) -> Option<usize> {
+    if len + 3 > out.len() {
+        return None;
+    }
+    let last = next.len() - 1;
+    // The link after `j`, or NONE after NONE: loaded from a valid place either way, and
+    // chosen by a mask (NONE is all ones), which compilers do not turn into a branch.
+    let after = |j: u32| {
+        // SAFETY: the place is at most next.len() − 1 (the engine predicts a grain, so
+        // there is one).
+        let link = unsafe { *next.get_unchecked((j as usize).min(last)) };
+        link | std::hint::black_box(((j == NONE) as u32).wrapping_neg())
+    };
+    let a = head[c];
+    let b = after(a);
+    let d = after(b);
+    for j in [a, b, d] {
+        // SAFETY: len + 3 ≤ out.len() above, and len grows by at most one a grain.
+        unsafe { *out.get_unchecked_mut(len) = j | image };
+        len += ((j != NONE) & (j != skip)) as usize;
+    }
+    if d != NONE {
+        let mut j = next[d as usize];
+        while j != NONE {
+            if j != skip {
+                *out.get_mut(len)? = j | image;
+                len += 1;
+            }
+            j = next[j as usize];
+        }
+    }
+    Some(len)
 }
 
 /// Up to three cells along one axis: their offsets in the cell array (index × stride) and the
@@ -523,4 +709,100 @@ pub fn check_overlaps(scene: &Scene) -> Result<()> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A grid of `counts` cells of width 1 (periodic where asked) holding `n` grains, crowded
+    /// into a few cells so that some hold four and more.
+    fn crowded_grid(counts: [usize; 3], periodic: [bool; 3], n: usize, seed: u64) -> Grid {
+        let mut state = seed;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let axes = [0, 1, 2].map(|a| Axis::new(0.0, counts[a] as f64, 1.0, periodic[a]));
+        let cells = counts.iter().product();
+        let mut grid = Grid {
+            axes,
+            head: vec![NONE; cells],
+            next: Vec::new(),
+            prev: Vec::new(),
+            cell_of: Vec::new(),
+        };
+        let positions: Vec<DVec3> = (0..n)
+            .map(|_| {
+                // Half the grains in a corner of the grid, a quarter of its cells.
+                let crowd = uniform() < 0.5;
+                DVec3::from_array([0, 1, 2].map(|a| {
+                    let x = uniform() * counts[a] as f64;
+                    if crowd {
+                        x * 0.5
+                    } else {
+                        x
+                    }
+                }))
+            })
+            .collect();
+        grid.fill(&positions);
+        grid
+    }
+
+    /// The four-wide pair tests take grains in the order gathered, so the gathering must keep
+    /// the walk's order (it decides between contacts at exactly equal times).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn gathering_a_neighbourhood_lists_what_the_walk_visits_in_its_order() {
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let shapes = [
+            ([6, 5, 7], [true, true, true]),
+            ([6, 5, 7], [false, true, false]),
+            ([4, 3, 5], [false, false, false]),
+            ([2, 1, 5], [true, true, true]),
+            ([9, 9, 3], [true, false, true]),
+        ];
+        let mut crowded_cells = 0;
+        for (s, (counts, periodic)) in shapes.into_iter().enumerate() {
+            for n in [1, 7, 40, 200] {
+                let grid = crowded_grid(counts, periodic, n, 17 + s as u64 * 1000 + n as u64);
+                crowded_cells += (0..grid.cell_count())
+                    .filter(|&c| {
+                        let mut count = 0;
+                        let mut j = grid.head[c];
+                        while j != NONE {
+                            count += 1;
+                            j = grid.next[j as usize];
+                        }
+                        count >= 4
+                    })
+                    .count();
+                let mut near = Vec::new();
+                for i in 0..n {
+                    let k = grid.coords(grid.cell_of(i));
+                    let inside = (0..3).all(|a| k[a] > 0 && k[a] + 1 < grid.axes[a].count);
+                    let mut walked = Vec::new();
+                    grid.for_each_neighbour_at(k, |j, shift| {
+                        let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+                        let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
+                        if inside {
+                            walked.push(j as u32);
+                        } else if j != i {
+                            walked.push(entry(j, code));
+                        }
+                    });
+                    // SAFETY: the processor has AVX2 and i is a grain of the grid.
+                    let (len, own) = unsafe { grid.gather_around(k, i, &mut near) };
+                    assert_eq!(own, inside, "grain {i} in cell {k:?} of {counts:?}");
+                    assert_eq!(&near[..len], &walked[..], "grain {i} in cell {k:?}");
+                }
+            }
+        }
+        assert!(crowded_cells > 10, "{crowded_cells} cells hold four grains");
+    }
 }

@@ -1143,6 +1143,11 @@ struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     image_shift: [DVec3; 32],
     /// Entries gathered by a cell walk: for the four-wide pair tests, or for a list rebuild.
     candidates: Vec<u32>,
+    /// Whether a grain's 27 cells hold enough grains for the branch-free gathering
+    /// ([`Grid::gather_around`](crate::cells::Grid::gather_around)) to pay: it reads three
+    /// grains a cell whether they are there or not, and in a dilute gas, whose cells are
+    /// nearly all empty, a walk that branches on each is predicted well and cheaper.
+    crowded: bool,
 }
 
 impl<'a, const GRAVITY: bool, const ROUGH: bool> Engine<'a, GRAVITY, ROUGH> {
@@ -1152,13 +1157,31 @@ impl<'a, const GRAVITY: bool, const ROUGH: bool> Engine<'a, GRAVITY, ROUGH> {
         #[cfg(not(target_arch = "x86_64"))]
         let four_wide = false;
         let image_shift = crate::neighbours::image_shifts(sim.size);
+        let crowded = crowded_neighbourhoods(sim);
         Engine {
             sim,
             four_wide,
             image_shift,
             candidates: Vec::new(),
+            crowded,
         }
     }
+}
+
+/// Whether the 27 cells around a grain hold six grains or more on average (the grain
+/// included), over 64 grains spread through the storage order (which is spatial once the
+/// grains have been sorted). The branch-free gathering gains 15% in a heated gas at
+/// φ = 0.214 (about 11 grains) and loses 17% at φ = 0.0429 (about 2).
+fn crowded_neighbourhoods(sim: &Simulation) -> bool {
+    let n = sim.grains.flight.len();
+    let sample = n.min(64);
+    let mut grains = 0;
+    for s in 0..sample {
+        let i = s * n / sample;
+        let grid = &sim.levels.grids[sim.grains.level[i] as usize];
+        grid.for_each_neighbour(grid.cell_of(i), |_, _| grains += 1);
+    }
+    grains >= 6 * sample.max(1)
 }
 
 enum Dyn<'a> {
@@ -1575,24 +1598,30 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let partners = Partners::<GRAVITY>::of(sim);
         if self.four_wide {
             // The walk gathers the grains, then the tests take them four at a time.
-            let near = &mut self.candidates;
-            near.clear();
-            let inside = grid.for_each_neighbour_inside(k, |j| {
-                if j != i {
-                    near.push(entry(j, OWN_IMAGE));
-                }
-            });
-            if !inside {
-                grid.for_each_neighbour_at(k, |j, shift| {
-                    if j != i {
-                        near.push(entry(j, shift_code(shift)));
-                    }
-                });
-            }
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the processor has AVX2, and every gathered entry names a grain of this
-            // simulation with an image code below 27.
+            // SAFETY: the processor has AVX2, i is a grain, and every gathered entry names a
+            // grain of this simulation with an image code below 27.
             unsafe {
+                let (len, inside) = if self.crowded {
+                    grid.gather_around(k, i, &mut self.candidates)
+                } else {
+                    let near = &mut self.candidates;
+                    near.clear();
+                    let inside = grid.for_each_neighbour_inside(k, |j| {
+                        if j != i {
+                            near.push(entry(j, OWN_IMAGE));
+                        }
+                    });
+                    if !inside {
+                        grid.for_each_neighbour_at(k, |j, shift| {
+                            if j != i {
+                                near.push(entry(j, shift_code(shift)));
+                            }
+                        });
+                    }
+                    (near.len(), inside)
+                };
+                let near = &self.candidates[..len];
                 let tests = if inside {
                     pairs_avx2::pair_tests::<GRAVITY, false>
                 } else {
