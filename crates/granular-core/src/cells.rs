@@ -6,7 +6,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::neighbours::{entry, image_code};
+use crate::neighbours::entry;
 use crate::scene::{Scene, Side, Vertical};
 
 pub const NONE: u32 = u32::MAX;
@@ -247,36 +247,32 @@ impl Grid {
     /// Writes into `near[..len]` the entry (as on a neighbour list: the grain and the image it
     /// is seen at) of every grain in the 27 cells around the cell with coordinates `k`, in the
     /// order of [`Grid::for_each_neighbour_at`], and returns `len` and whether every entry is
-    /// seen at its own image. `near` is only lengthened; what lies past `len` is left over.
+    /// seen at its own image (no cell of the 27 lies across a periodic boundary). `near` is
+    /// only lengthened; what lies past `len` is left over.
     ///
-    /// Grain `i` itself, which must be in the middle cell, is left out only where some entry
-    /// is seen at another image. Among grains seen at their own images it stays: the pair test
-    /// finds a grain and itself at zero separation and zero relative velocity, not
-    /// approaching, and rejects it at the first comparison, which costs less than a
-    /// comparison for every grain gathered.
+    /// The grain whose neighbourhood it is comes among them: a pair test finds a grain and
+    /// itself, or its own periodic image, at zero relative velocity, not approaching, and
+    /// rejects it at its first comparison, which costs less than leaving it out.
     ///
-    /// A cell's first three grains are read and written without branching on whether they
-    /// are there, and only a fourth takes a branch: the number of grains in a cell is as good
-    /// as random, and a walk that branches on it mispredicts about once a cell. Away from the
-    /// grid's faces a row of three cells is read at once: its three heads, their successors
-    /// and theirs, each three by one gather.
+    /// Each cell's first three grains are read and written without branching on whether they
+    /// are there (NONE after NONE), and only a cell with a fourth takes a branch: the number of
+    /// grains in a cell is as good as random, and a walk that branches on it mispredicts
+    /// about once in two cells. A row of three cells is read at once with AVX2: its three
+    /// heads by one load (or gather, where the row wraps or ends), then their successors,
+    /// theirs and the fourth grains, each three by one gather; a 4×4 transpose puts each
+    /// cell's grains in list order.
     ///
     /// # Safety
-    /// The processor must support AVX2, and `i` must be a grain of this grid.
+    /// The processor must support AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    pub unsafe fn gather_around(
-        &self,
-        k: [usize; 3],
-        i: usize,
-        near: &mut Vec<u32>,
-    ) -> (usize, bool) {
+    pub unsafe fn gather_around(&self, k: [usize; 3], near: &mut Vec<u32>) -> (usize, bool) {
         if near.len() < 128 {
             near.resize(128, 0);
         }
         loop {
             // SAFETY: as this function's.
-            if let Some(gathered) = unsafe { self.try_gather_around(k, i as u32, near) } {
+            if let Some(gathered) = unsafe { self.try_gather_around(k, near) } {
                 return gathered;
             }
             near.resize(2 * near.len(), 0);
@@ -289,99 +285,113 @@ impl Grid {
     /// As [`Grid::gather_around`].
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn try_gather_around(
-        &self,
-        k: [usize; 3],
-        i: u32,
-        out: &mut [u32],
-    ) -> Option<(usize, bool)> {
+    unsafe fn try_gather_around(&self, k: [usize; 3], out: &mut [u32]) -> Option<(usize, bool)> {
         use std::arch::x86_64::*;
-        let [nx, ny, nz] = [self.axes[0].count, self.axes[1].count, self.axes[2].count];
-        let (head, next) = (self.head.as_slice(), self.next.as_slice());
-        let mut len = 0;
-        if k[0] > 0 && k[0] + 1 < nx && k[1] > 0 && k[1] + 1 < ny && k[2] > 0 && k[2] + 1 < nz {
-            let layer = nx * ny;
-            let corner = (k[0] - 1) + nx * (k[1] - 1) + layer * (k[2] - 1);
-            let none = _mm_set1_epi32(-1);
-            let first_three = _mm_set_epi32(0, -1, -1, -1);
-            let links = next.as_ptr() as *const i32;
-            for dz in 0..3 {
-                for dy in 0..3 {
-                    let row = corner + dz * layer + dy * nx;
-                    if len + 12 > out.len() {
-                        return None;
-                    }
-                    // Lanes 0–2: the row's cells; lane 3 is empty. Each lane's grains are
-                    // h, then a (h's successor), then b; a lane's NONE stays NONE.
-                    // SAFETY: the row's three cells are in the grid (k is inside it), and the
-                    // masked load reads only them.
-                    let h = unsafe {
-                        _mm_or_si128(
-                            _mm_maskload_epi32(head.as_ptr().add(row) as *const i32, first_three),
-                            _mm_andnot_si128(first_three, none),
-                        )
-                    };
-                    let has = |x: __m128i| _mm_xor_si128(_mm_cmpeq_epi32(x, none), none);
-                    let h_in = has(h);
-                    // SAFETY: only lanes holding a grain (below next.len()) are loaded.
-                    let a = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, h, h_in) };
-                    let a_in = has(a);
-                    // SAFETY: as above.
-                    let b = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, a, a_in) };
-                    let b_in = has(b);
-                    if _mm_movemask_ps(_mm_castsi128_ps(b_in)) != 0 {
-                        // Some cell holds a third grain: if one holds a fourth, the row is
-                        // walked cell by cell.
-                        let third: [u32; 4] = std::mem::transmute(b);
-                        if third.iter().any(|&j| j != NONE && next[j as usize] != NONE) {
-                            for c in row..row + 3 {
-                                len = gather_cell(head, next, c, NONE, 0, out, len)?;
-                            }
-                            continue;
-                        }
-                    }
-                    // Grains per cell: minus the sum of the all-ones masks.
-                    let count = _mm_sub_epi32(
-                        _mm_setzero_si128(),
-                        _mm_add_epi32(_mm_add_epi32(h_in, a_in), b_in),
-                    );
-                    // Transposed: cell c's lane holds (h, a, b, NONE), its grains first.
-                    let (ha_lo, bn_lo) = (_mm_unpacklo_epi32(h, a), _mm_unpacklo_epi32(b, none));
-                    let (ha_hi, bn_hi) = (_mm_unpackhi_epi32(h, a), _mm_unpackhi_epi32(b, none));
-                    let cells = [
-                        _mm_unpacklo_epi64(ha_lo, bn_lo),
-                        _mm_unpackhi_epi64(ha_lo, bn_lo),
-                        _mm_unpacklo_epi64(ha_hi, bn_hi),
-                    ];
-                    let counts: [u32; 4] = std::mem::transmute(count);
-                    for (grains, n) in cells.into_iter().zip(counts) {
-                        // SAFETY: len + 4 ≤ out.len(): the row adds at most 9.
-                        unsafe {
-                            _mm_storeu_si128(out.as_mut_ptr().add(len) as *mut __m128i, grains)
-                        };
-                        len += n as usize;
-                    }
-                }
-            }
-            return Some((len, true));
-        }
+        let nx = self.axes[0].count;
         let (x, y, z) = (
             self.around(0, k[0], 1),
             self.around(1, k[1], nx),
             self.around(2, k[2], nx * self.axes[1].count),
         );
+        let (head, next) = (self.head.as_slice(), self.next.as_slice());
+        let none = _mm_set1_epi32(-1);
+        let has = |x: __m128i| _mm_xor_si128(_mm_cmpeq_epi32(x, none), none);
         let step = |s: f64| (s > 0.0) as i32 - (s < 0.0) as i32;
+        // The row's cells in lanes 0..x.len, the rest empty; their image codes along x.
+        let lanes = _mm_cmpgt_epi32(_mm_set1_epi32(x.len as i32), _mm_set_epi32(3, 2, 1, 0));
+        let x_cells = _mm_set_epi32(
+            0,
+            x.offset[2] as i32,
+            x.offset[1] as i32,
+            x.offset[0] as i32,
+        );
+        let x_code = _mm_set_epi32(
+            0,
+            step(x.shift[2]) + 1,
+            step(x.shift[1]) + 1,
+            step(x.shift[0]) + 1,
+        );
+        // Along x the cells are neighbours in the array unless the row wraps or ends.
+        let contiguous = x.len == 3 && x.offset[2] == x.offset[0] + 2;
+        let heads = head.as_ptr() as *const i32;
+        let links = next.as_ptr() as *const i32;
+        let mut own = true;
+        let mut len = 0;
         for iz in 0..z.len {
             for iy in 0..y.len {
+                if len + 12 > out.len() {
+                    return None;
+                }
                 let row = z.offset[iz] + y.offset[iy];
-                for ix in 0..x.len {
-                    let steps = [step(x.shift[ix]), step(y.shift[iy]), step(z.shift[iz])];
-                    let image = entry(0, image_code(steps));
-                    len = gather_cell(head, next, row + x.offset[ix], i, image, out, len)?;
+                let (sy, sz) = (step(y.shift[iy]), step(z.shift[iz]));
+                own &= sy == 0 && sz == 0 && x.shift.iter().all(|&s| s == 0.0);
+                // Each lane's grains are h, then a (h's successor), then b; NONE stays NONE.
+                // SAFETY: the lanes loaded are the row's cells, which are in the grid.
+                let h = unsafe {
+                    if contiguous {
+                        _mm_or_si128(
+                            _mm_maskload_epi32(heads.add(row + x.offset[0]), lanes),
+                            _mm_andnot_si128(lanes, none),
+                        )
+                    } else {
+                        let cells = _mm_add_epi32(x_cells, _mm_set1_epi32(row as i32));
+                        _mm_mask_i32gather_epi32::<4>(none, heads, cells, lanes)
+                    }
+                };
+                let h_in = has(h);
+                // SAFETY: only lanes holding a grain (below next.len()) are loaded.
+                let a = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, h, h_in) };
+                let a_in = has(a);
+                // SAFETY: as above.
+                let b = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, a, a_in) };
+                let b_in = has(b);
+                // The fourth grains, whose cells go on in a loop (rare below φ ≈ 0.5).
+                // SAFETY: as above.
+                let d = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, b, b_in) };
+                let fourth = _mm_movemask_ps(_mm_castsi128_ps(has(d)));
+                // Grains per cell up to three: minus the sum of the all-ones masks.
+                let count = _mm_sub_epi32(
+                    _mm_setzero_si128(),
+                    _mm_add_epi32(_mm_add_epi32(h_in, a_in), b_in),
+                );
+                let code = _mm_add_epi32(x_code, _mm_set1_epi32(3 * (sy + 1) + 9 * (sz + 1)));
+                let image = _mm_slli_epi32::<{ crate::neighbours::PLACE_BITS as i32 }>(code);
+                let (h, a, b) = (
+                    _mm_or_si128(h, image),
+                    _mm_or_si128(a, image),
+                    _mm_or_si128(b, image),
+                );
+                // Transposed: cell c's lane holds (h, a, b, ·), its grains first.
+                let (ha_lo, bn_lo) = (_mm_unpacklo_epi32(h, a), _mm_unpacklo_epi32(b, none));
+                let (ha_hi, bn_hi) = (_mm_unpackhi_epi32(h, a), _mm_unpackhi_epi32(b, none));
+                let cells = [
+                    _mm_unpacklo_epi64(ha_lo, bn_lo),
+                    _mm_unpackhi_epi64(ha_lo, bn_lo),
+                    _mm_unpacklo_epi64(ha_hi, bn_hi),
+                ];
+                let counts: [u32; 4] = std::mem::transmute::<__m128i, _>(count);
+                for (c, (grains, n)) in cells.into_iter().zip(counts).enumerate() {
+                    // SAFETY: len + 4 ≤ out.len(): the row adds at most 9 before a fourth
+                    // grain, and after one the room is checked again.
+                    unsafe { _mm_storeu_si128(out.as_mut_ptr().add(len) as *mut __m128i, grains) };
+                    len += n as usize;
+                    if fourth & (1 << c) != 0 {
+                        let fourths: [u32; 4] = std::mem::transmute::<__m128i, _>(d);
+                        let codes: [u32; 4] = std::mem::transmute::<__m128i, _>(code);
+                        let mut j = fourths[c];
+                        while j != NONE {
+                            *out.get_mut(len)? = entry(j as usize, codes[c] as usize);
+                            len += 1;
+                            j = next[j as usize];
+                        }
+                        if len + 12 > out.len() {
+                            return None;
+                        }
+                    }
                 }
             }
         }
-        Some((len, false))
+        Some((len, own))
     }
 
     /// Calls `f(j)` for the first grain of each of the 27 cells around the cell with coordinates
@@ -480,51 +490,6 @@ impl Grid {
         }
         around
     }
-}
-
-/// Writes from `out[len]` on the entries of cell `c`'s grains but `skip` (NONE: none), with
-/// the image bits `image`, and returns the new length, or `None` if `out` has too little room.
-#[inline(always)]
-fn gather_cell(
-    head: &[u32],
-    next: &[u32],
-    c: usize,
-    skip: u32,
-    image: u32,
-    out: &mut [u32],
-    mut len: usize,
-) -> Option<usize> {
-    if len + 3 > out.len() {
-        return None;
-    }
-    let last = next.len() - 1;
-    // The link after `j`, or NONE after NONE: loaded from a valid place either way, and
-    // chosen by a mask (NONE is all ones), which compilers do not turn into a branch.
-    let after = |j: u32| {
-        // SAFETY: the place is at most next.len() − 1 (the engine predicts a grain, so
-        // there is one).
-        let link = unsafe { *next.get_unchecked((j as usize).min(last)) };
-        link | std::hint::black_box(((j == NONE) as u32).wrapping_neg())
-    };
-    let a = head[c];
-    let b = after(a);
-    let d = after(b);
-    for j in [a, b, d] {
-        // SAFETY: len + 3 ≤ out.len() above, and len grows by at most one a grain.
-        unsafe { *out.get_unchecked_mut(len) = j | image };
-        len += ((j != NONE) & (j != skip)) as usize;
-    }
-    if d != NONE {
-        let mut j = next[d as usize];
-        while j != NONE {
-            if j != skip {
-                *out.get_mut(len)? = j | image;
-                len += 1;
-            }
-            j = next[j as usize];
-        }
-    }
-    Some(len)
 }
 
 /// Up to three cells along one axis: their offsets in the cell array (index × stride) and the
@@ -714,6 +679,7 @@ pub fn check_overlaps(scene: &Scene) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::neighbours::image_code;
 
     /// A grid of `counts` cells of width 1 (periodic where asked) holding `n` grains, crowded
     /// into a few cells so that some hold four and more.
@@ -785,20 +751,19 @@ mod tests {
                 let mut near = Vec::new();
                 for i in 0..n {
                     let k = grid.coords(grid.cell_of(i));
-                    let inside = (0..3).all(|a| k[a] > 0 && k[a] + 1 < grid.axes[a].count);
                     let mut walked = Vec::new();
+                    let own = (0..3).all(|a| {
+                        let around = grid.around(a, k[a], 1);
+                        around.shift[..around.len].iter().all(|&s| s == 0.0)
+                    });
                     grid.for_each_neighbour_at(k, |j, shift| {
                         let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
                         let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
-                        if inside {
-                            walked.push(j as u32);
-                        } else if j != i {
-                            walked.push(entry(j, code));
-                        }
+                        walked.push(entry(j, code));
                     });
-                    // SAFETY: the processor has AVX2 and i is a grain of the grid.
-                    let (len, own) = unsafe { grid.gather_around(k, i, &mut near) };
-                    assert_eq!(own, inside, "grain {i} in cell {k:?} of {counts:?}");
+                    // SAFETY: the processor has AVX2.
+                    let (len, gathered_own) = unsafe { grid.gather_around(k, &mut near) };
+                    assert_eq!(gathered_own, own, "grain {i} in cell {k:?} of {counts:?}");
                     assert_eq!(&near[..len], &walked[..], "grain {i} in cell {k:?}");
                 }
             }

@@ -1603,7 +1603,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             // grain of this simulation with an image code below 27.
             unsafe {
                 let (len, inside) = if self.crowded {
-                    grid.gather_around(k, i, &mut self.candidates)
+                    grid.gather_around(k, &mut self.candidates)
                 } else {
                     let near = &mut self.candidates;
                     near.clear();

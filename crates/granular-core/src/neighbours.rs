@@ -15,7 +15,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 /// An entry's low bits name the neighbour's place, its top bits its periodic image.
-const PLACE_BITS: u32 = 27;
+pub(crate) const PLACE_BITS: u32 = 27;
 const PLACE_MASK: u32 = (1 << PLACE_BITS) - 1;
 const _: () = assert!(crate::scene::MAX_GRAINS <= PLACE_MASK as usize);
 
