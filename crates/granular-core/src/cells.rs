@@ -257,10 +257,10 @@ impl Grid {
     /// Each cell's first three grains are read and written without branching on whether they
     /// are there (NONE after NONE), and only a cell with a fourth takes a branch: the number of
     /// grains in a cell is as good as random, and a walk that branches on it mispredicts
-    /// about once in two cells. A row of three cells is read at once with AVX2: its three
-    /// heads by one load (or gather, where the row wraps or ends), then their successors,
-    /// theirs and the fourth grains, each three by one gather; a 4×4 transpose puts each
-    /// cell's grains in list order.
+    /// about once in two cells. Rows of three cells are read two at a time with AVX2: each
+    /// row's three heads by one load (or gather, where the row wraps or ends), then the six
+    /// cells' successors, theirs and the fourth grains, each by one gather; a 4×4 transpose
+    /// puts each cell's grains in list order.
     ///
     /// # Safety
     /// The processor must support AVX2.
@@ -295,7 +295,6 @@ impl Grid {
         );
         let (head, next) = (self.head.as_slice(), self.next.as_slice());
         let none = _mm_set1_epi32(-1);
-        let has = |x: __m128i| _mm_xor_si128(_mm_cmpeq_epi32(x, none), none);
         let step = |s: f64| (s > 0.0) as i32 - (s < 0.0) as i32;
         // The row's cells in lanes 0..x.len, the rest empty; their image codes along x.
         let lanes = _mm_cmpgt_epi32(_mm_set1_epi32(x.len as i32), _mm_set_epi32(3, 2, 1, 0));
@@ -315,76 +314,104 @@ impl Grid {
         let contiguous = x.len == 3 && x.offset[2] == x.offset[0] + 2;
         let heads = head.as_ptr() as *const i32;
         let links = next.as_ptr() as *const i32;
-        let mut own = true;
-        let mut len = 0;
+        let mut own = x.shift.iter().all(|&s| s == 0.0);
+        // The rows of three cells: where each starts, and its image code along y and z.
+        let mut rows = [(0usize, 0i32); 9];
+        let mut row_count = 0;
         for iz in 0..z.len {
             for iy in 0..y.len {
-                if len + 12 > out.len() {
-                    return None;
-                }
-                let row = z.offset[iz] + y.offset[iy];
                 let (sy, sz) = (step(y.shift[iy]), step(z.shift[iz]));
-                own &= sy == 0 && sz == 0 && x.shift.iter().all(|&s| s == 0.0);
-                // Each lane's grains are h, then a (h's successor), then b; NONE stays NONE.
-                // SAFETY: the lanes loaded are the row's cells, which are in the grid.
-                let h = unsafe {
-                    if contiguous {
-                        _mm_or_si128(
-                            _mm_maskload_epi32(heads.add(row + x.offset[0]), lanes),
-                            _mm_andnot_si128(lanes, none),
-                        )
+                own &= sy == 0 && sz == 0;
+                rows[row_count] = (z.offset[iz] + y.offset[iy], 3 * (sy + 1) + 9 * (sz + 1));
+                row_count += 1;
+            }
+        }
+        // A row's heads in lanes 0..x.len, NONE in the others.
+        let heads_of = |row: usize| {
+            // SAFETY: the lanes loaded are the row's cells, which are in the grid.
+            unsafe {
+                if contiguous {
+                    _mm_or_si128(
+                        _mm_maskload_epi32(heads.add(row + x.offset[0]), lanes),
+                        _mm_andnot_si128(lanes, none),
+                    )
+                } else {
+                    let cells = _mm_add_epi32(x_cells, _mm_set1_epi32(row as i32));
+                    _mm_mask_i32gather_epi32::<4>(none, heads, cells, lanes)
+                }
+            }
+        };
+        let none8 = _mm256_set1_epi32(-1);
+        let has8 = |x: __m256i| _mm256_xor_si256(_mm256_cmpeq_epi32(x, none8), none8);
+        let mut len = 0;
+        // Two rows at a time, in the two halves of each vector.
+        for pair in rows[..row_count].chunks(2) {
+            if len + 24 > out.len() {
+                return None;
+            }
+            let (first, second) = (pair[0], pair.get(1).copied());
+            let h = _mm256_set_m128i(second.map_or(none, |r| heads_of(r.0)), heads_of(first.0));
+            // Each lane's grains are h, then a (h's successor), then b; NONE stays NONE.
+            let h_in = has8(h);
+            // SAFETY: only lanes holding a grain (below next.len()) are loaded.
+            let a = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, h, h_in) };
+            let a_in = has8(a);
+            // SAFETY: as above.
+            let b = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, a, a_in) };
+            let b_in = has8(b);
+            // The fourth grains, whose cells go on in a loop (rare below φ ≈ 0.5).
+            // SAFETY: as above.
+            let d = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, b, b_in) };
+            let fourth = _mm256_movemask_ps(_mm256_castsi256_ps(has8(d)));
+            // Grains per cell up to three: minus the sum of the all-ones masks.
+            let count = _mm256_sub_epi32(
+                _mm256_setzero_si256(),
+                _mm256_add_epi32(_mm256_add_epi32(h_in, a_in), b_in),
+            );
+            let code = _mm256_add_epi32(
+                _mm256_set_m128i(x_code, x_code),
+                _mm256_set_m128i(
+                    _mm_set1_epi32(second.map_or(0, |r| r.1)),
+                    _mm_set1_epi32(first.1),
+                ),
+            );
+            let image = _mm256_slli_epi32::<{ crate::neighbours::PLACE_BITS as i32 }>(code);
+            let (h, a, b) = (
+                _mm256_or_si256(h, image),
+                _mm256_or_si256(a, image),
+                _mm256_or_si256(b, image),
+            );
+            // Transposed within each half: cell c's lane holds (h, a, b, ·), its grains first.
+            let (ha_lo, bn_lo) = (_mm256_unpacklo_epi32(h, a), _mm256_unpacklo_epi32(b, none8));
+            let (ha_hi, bn_hi) = (_mm256_unpackhi_epi32(h, a), _mm256_unpackhi_epi32(b, none8));
+            let cells = [
+                _mm256_unpacklo_epi64(ha_lo, bn_lo),
+                _mm256_unpackhi_epi64(ha_lo, bn_lo),
+                _mm256_unpacklo_epi64(ha_hi, bn_hi),
+            ];
+            let counts: [u32; 8] = std::mem::transmute::<__m256i, _>(count);
+            for half in 0..pair.len() {
+                for (c, grains) in cells.iter().enumerate() {
+                    let grains = if half == 0 {
+                        _mm256_castsi256_si128(*grains)
                     } else {
-                        let cells = _mm_add_epi32(x_cells, _mm_set1_epi32(row as i32));
-                        _mm_mask_i32gather_epi32::<4>(none, heads, cells, lanes)
-                    }
-                };
-                let h_in = has(h);
-                // SAFETY: only lanes holding a grain (below next.len()) are loaded.
-                let a = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, h, h_in) };
-                let a_in = has(a);
-                // SAFETY: as above.
-                let b = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, a, a_in) };
-                let b_in = has(b);
-                // The fourth grains, whose cells go on in a loop (rare below φ ≈ 0.5).
-                // SAFETY: as above.
-                let d = unsafe { _mm_mask_i32gather_epi32::<4>(none, links, b, b_in) };
-                let fourth = _mm_movemask_ps(_mm_castsi128_ps(has(d)));
-                // Grains per cell up to three: minus the sum of the all-ones masks.
-                let count = _mm_sub_epi32(
-                    _mm_setzero_si128(),
-                    _mm_add_epi32(_mm_add_epi32(h_in, a_in), b_in),
-                );
-                let code = _mm_add_epi32(x_code, _mm_set1_epi32(3 * (sy + 1) + 9 * (sz + 1)));
-                let image = _mm_slli_epi32::<{ crate::neighbours::PLACE_BITS as i32 }>(code);
-                let (h, a, b) = (
-                    _mm_or_si128(h, image),
-                    _mm_or_si128(a, image),
-                    _mm_or_si128(b, image),
-                );
-                // Transposed: cell c's lane holds (h, a, b, ·), its grains first.
-                let (ha_lo, bn_lo) = (_mm_unpacklo_epi32(h, a), _mm_unpacklo_epi32(b, none));
-                let (ha_hi, bn_hi) = (_mm_unpackhi_epi32(h, a), _mm_unpackhi_epi32(b, none));
-                let cells = [
-                    _mm_unpacklo_epi64(ha_lo, bn_lo),
-                    _mm_unpackhi_epi64(ha_lo, bn_lo),
-                    _mm_unpacklo_epi64(ha_hi, bn_hi),
-                ];
-                let counts: [u32; 4] = std::mem::transmute::<__m128i, _>(count);
-                for (c, (grains, n)) in cells.into_iter().zip(counts).enumerate() {
-                    // SAFETY: len + 4 ≤ out.len(): the row adds at most 9 before a fourth
+                        _mm256_extracti128_si256::<1>(*grains)
+                    };
+                    let lane = 4 * half + c;
+                    // SAFETY: len + 4 ≤ out.len(): the pair adds at most 18 before a fourth
                     // grain, and after one the room is checked again.
                     unsafe { _mm_storeu_si128(out.as_mut_ptr().add(len) as *mut __m128i, grains) };
-                    len += n as usize;
-                    if fourth & (1 << c) != 0 {
-                        let fourths: [u32; 4] = std::mem::transmute::<__m128i, _>(d);
-                        let codes: [u32; 4] = std::mem::transmute::<__m128i, _>(code);
-                        let mut j = fourths[c];
+                    len += counts[lane] as usize;
+                    if fourth & (1 << lane) != 0 {
+                        let fourths: [u32; 8] = std::mem::transmute::<__m256i, _>(d);
+                        let codes: [u32; 8] = std::mem::transmute::<__m256i, _>(code);
+                        let mut j = fourths[lane];
                         while j != NONE {
-                            *out.get_mut(len)? = entry(j as usize, codes[c] as usize);
+                            *out.get_mut(len)? = entry(j as usize, codes[lane] as usize);
                             len += 1;
                             j = next[j as usize];
                         }
-                        if len + 12 > out.len() {
+                        if len + 24 > out.len() {
                             return None;
                         }
                     }
