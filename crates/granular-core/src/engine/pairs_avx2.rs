@@ -24,13 +24,12 @@ pub(super) fn available() -> bool {
     is_x86_feature_detected!("avx2")
 }
 
-/// Offsets of a flight record's fields in f64 words, for gathers.
+/// A flight record is eight words, two halves of four: (position, t) and (velocity, radius),
+/// each loaded whole; records are 64-byte aligned, so each half is 32-byte aligned.
 const WORDS: i64 = (std::mem::size_of::<Flight>() / 8) as i64;
-const POSITION: i64 = (offset_of!(Flight, position) / 8) as i64;
-const TIME: i64 = (offset_of!(Flight, t) / 8) as i64;
-const VELOCITY: i64 = (offset_of!(Flight, velocity) / 8) as i64;
-const RADIUS: i64 = (offset_of!(Flight, radius) / 8) as i64;
-const _: () = assert!(std::mem::size_of::<Flight>() % 8 == 0);
+const _: () = assert!(WORDS == 8 && std::mem::align_of::<Flight>() >= 32);
+const _: () = assert!(offset_of!(Flight, position) == 0 && offset_of!(Flight, t) == 24);
+const _: () = assert!(offset_of!(Flight, velocity) == 32 && offset_of!(Flight, radius) == 56);
 const _: () = assert!(std::mem::size_of::<DVec3>() == 24);
 
 /// The pair test of a grain (at p with velocity v and radius r, now) against every entry (a
@@ -81,37 +80,40 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
         for k in 0..4 {
             (j[k], code[k]) = split(group[k]);
         }
-        let record = _mm256_set_epi64x(
-            j[3] as i64 * WORDS,
-            j[2] as i64 * WORDS,
-            j[1] as i64 * WORDS,
-            j[0] as i64 * WORDS,
-        );
+        // The four flight records, each two halves of four words, transposed into one
+        // vector per field.
+        macro_rules! transposed {
+            ($half:expr) => {{
+                let row = |k: usize| _mm256_load_pd(flight.add(j[k] * WORDS as usize + $half));
+                let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+                let (t0, t1) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
+                let (t2, t3) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
+                (
+                    _mm256_permute2f128_pd::<0x20>(t0, t2),
+                    _mm256_permute2f128_pd::<0x20>(t1, t3),
+                    _mm256_permute2f128_pd::<0x31>(t0, t2),
+                    _mm256_permute2f128_pd::<0x31>(t1, t3),
+                )
+            }};
+        }
+        let (x0, y0, z0, t) = transposed!(0);
+        let (wx, wy, mut wz, radius) = transposed!(4);
         let image = _mm256_set_epi64x(
             code[3] as i64 * 3,
             code[2] as i64 * 3,
             code[1] as i64 * 3,
             code[0] as i64 * 3,
         );
-        macro_rules! field {
-            ($offset:expr) => {
-                _mm256_i64gather_pd::<8>(
-                    flight,
-                    _mm256_add_epi64(record, _mm256_set1_epi64x($offset)),
-                )
-            };
-        }
         macro_rules! shifted {
             ($axis:expr) => {
                 _mm256_i64gather_pd::<8>(shifts, _mm256_add_epi64(image, _mm256_set1_epi64x($axis)))
             };
         }
         // The partners now: position + velocity·(now − t), and under gravity its fall.
-        let age = _mm256_sub_pd(now4, field!(TIME));
-        let (wx, wy, mut wz) = (field!(VELOCITY), field!(VELOCITY + 1), field!(VELOCITY + 2));
-        let qx = _mm256_add_pd(field!(POSITION), _mm256_mul_pd(wx, age));
-        let qy = _mm256_add_pd(field!(POSITION + 1), _mm256_mul_pd(wy, age));
-        let mut qz = _mm256_add_pd(field!(POSITION + 2), _mm256_mul_pd(wz, age));
+        let age = _mm256_sub_pd(now4, t);
+        let qx = _mm256_add_pd(x0, _mm256_mul_pd(wx, age));
+        let qy = _mm256_add_pd(y0, _mm256_mul_pd(wy, age));
+        let mut qz = _mm256_add_pd(z0, _mm256_mul_pd(wz, age));
         if GRAVITY {
             let fall = _mm256_mul_pd(_mm256_mul_pd(half_g, age), age);
             qz = _mm256_sub_pd(qz, fall);
@@ -140,7 +142,7 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
         if _mm256_movemask_pd(approaching) == 0 {
             continue;
         }
-        let contact = _mm256_add_pd(r4, field!(RADIUS));
+        let contact = _mm256_add_pd(r4, radius);
         let c = _mm256_sub_pd(
             dot!(drx, dry, drz, drx, dry, drz),
             _mm256_mul_pd(contact, contact),
