@@ -1147,6 +1147,7 @@ struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     /// ([`Grid::gather_around`](crate::cells::Grid::gather_around)) to pay: it reads three
     /// grains a cell whether they are there or not, and in a dilute gas, whose cells are
     /// nearly all empty, a walk that branches on each is predicted well and cheaper.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     crowded: bool,
 }
 
