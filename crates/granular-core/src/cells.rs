@@ -359,9 +359,15 @@ impl Grid {
             // SAFETY: as above.
             let b = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, a, a_in) };
             let b_in = has8(b);
-            // The fourth grains, whose cells go on in a loop (rare below φ ≈ 0.5).
-            // SAFETY: as above.
-            let d = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, b, b_in) };
+            // The fourth grains, whose cells go on in a loop (rare below φ ≈ 0.5). Looked
+            // for only where a cell has a third: at φ = 0.30 most pairs of rows have none, the
+            // branch is predicted well and saves a gather (3–5% of the time).
+            let d = if _mm256_movemask_ps(_mm256_castsi256_ps(b_in)) == 0 {
+                none8
+            } else {
+                // SAFETY: as above.
+                unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, b, b_in) }
+            };
             let fourth = _mm256_movemask_ps(_mm256_castsi256_ps(has8(d)));
             // Grains per cell up to three: minus the sum of the all-ones masks.
             let count = _mm256_sub_epi32(
