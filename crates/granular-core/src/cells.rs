@@ -6,7 +6,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::neighbours::entry;
+use crate::neighbours::{entry, period_step};
 use crate::scene::{Scene, Side, Vertical};
 
 pub const NONE: u32 = u32::MAX;
@@ -287,15 +287,9 @@ impl Grid {
     #[target_feature(enable = "avx2")]
     unsafe fn try_gather_around(&self, k: [usize; 3], out: &mut [u32]) -> Option<(usize, bool)> {
         use std::arch::x86_64::*;
-        let nx = self.axes[0].count;
-        let (x, y, z) = (
-            self.around(0, k[0], 1),
-            self.around(1, k[1], nx),
-            self.around(2, k[2], nx * self.axes[1].count),
-        );
+        let [x, y, z] = self.stencil(k);
         let (head, next) = (self.head.as_slice(), self.next.as_slice());
         let none = _mm_set1_epi32(-1);
-        let step = |s: f64| (s > 0.0) as i32 - (s < 0.0) as i32;
         // The row's cells in lanes 0..x.len, the rest empty; their image codes along x.
         let lanes = _mm_cmpgt_epi32(_mm_set1_epi32(x.len as i32), _mm_set_epi32(3, 2, 1, 0));
         let x_cells = _mm_set_epi32(
@@ -306,9 +300,9 @@ impl Grid {
         );
         let x_code = _mm_set_epi32(
             0,
-            step(x.shift[2]) + 1,
-            step(x.shift[1]) + 1,
-            step(x.shift[0]) + 1,
+            period_step(x.shift[2]) + 1,
+            period_step(x.shift[1]) + 1,
+            period_step(x.shift[0]) + 1,
         );
         // Along x the cells are neighbours in the array unless the row wraps or ends.
         let contiguous = x.len == 3 && x.offset[2] == x.offset[0] + 2;
@@ -320,7 +314,7 @@ impl Grid {
         let mut row_count = 0;
         for iz in 0..z.len {
             for iy in 0..y.len {
-                let (sy, sz) = (step(y.shift[iy]), step(z.shift[iz]));
+                let (sy, sz) = (period_step(y.shift[iy]), period_step(z.shift[iz]));
                 own &= sy == 0 && sz == 0;
                 rows[row_count] = (z.offset[iz] + y.offset[iy], 3 * (sy + 1) + 9 * (sz + 1));
                 row_count += 1;
@@ -468,7 +462,7 @@ impl Grid {
     }
 
     /// The 27 cells around the cell with coordinates `k`, axis by axis, with offsets in the
-    /// cell array (for the prefetches; the neighbour walk writes it out).
+    /// cell array (for the prefetches and the gathering; the neighbour walk writes it out).
     #[inline(always)]
     fn stencil(&self, k: [usize; 3]) -> [Around; 3] {
         let nx = self.axes[0].count;
@@ -712,7 +706,7 @@ pub fn check_overlaps(scene: &Scene) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::neighbours::image_code;
+    use crate::neighbours::shift_code;
 
     /// A grid of `counts` cells of width 1 (periodic where asked) holding `n` grains, crowded
     /// into a few cells so that some hold four and more.
@@ -790,9 +784,7 @@ mod tests {
                         around.shift[..around.len].iter().all(|&s| s == 0.0)
                     });
                     grid.for_each_neighbour_at(k, |j, shift| {
-                        let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
-                        let code = image_code([step(shift.x), step(shift.y), step(shift.z)]);
-                        walked.push(entry(j, code));
+                        walked.push(entry(j, shift_code(shift)))
                     });
                     // SAFETY: the processor has AVX2.
                     let (len, gathered_own) = unsafe { grid.gather_around(k, &mut near) };

@@ -18,7 +18,7 @@ use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
 use crate::memory::prefetch;
-use crate::neighbours::{entry, image_code, leave_skin, split, NeighbourLists, OWN_IMAGE};
+use crate::neighbours::{entry, leave_skin, shift_code, split, NeighbourLists, OWN_IMAGE};
 use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::queue::EventQueue;
 use crate::rng::Rng;
@@ -1158,7 +1158,8 @@ impl<'a, const GRAVITY: bool, const ROUGH: bool> Engine<'a, GRAVITY, ROUGH> {
         #[cfg(not(target_arch = "x86_64"))]
         let four_wide = false;
         let image_shift = crate::neighbours::image_shifts(sim.size);
-        let crowded = crowded_neighbourhoods(sim);
+        // Read only by the four-wide tests on cells.
+        let crowded = four_wide && sim.lists.is_none() && crowded_neighbourhoods(sim);
         Engine {
             sim,
             four_wide,
@@ -2053,14 +2054,6 @@ enum Image {
     Own,
     /// At its position plus a periodic shift (across a periodic boundary).
     Shifted(DVec3),
-}
-
-/// The image code of a cell's periodic shift, which is 0 or one period either way along each
-/// axis.
-#[inline(always)]
-fn shift_code(shift: DVec3) -> usize {
-    let step = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
-    image_code([step(shift.x), step(shift.y), step(shift.z)])
 }
 
 /// Adds to `near` the entry of grain j, seen at `image` of its centre, if that is within

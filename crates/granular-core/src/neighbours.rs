@@ -44,6 +44,23 @@ pub fn image_code(steps: [i32; 3]) -> usize {
     ((steps[0] + 1) + 3 * (steps[1] + 1) + 9 * (steps[2] + 1)) as usize
 }
 
+/// How many periods (−1, 0 or 1) a cell's periodic shift along one axis makes.
+#[inline(always)]
+pub fn period_step(shift: f64) -> i32 {
+    (shift > 0.0) as i32 - (shift < 0.0) as i32
+}
+
+/// The image code of a cell's periodic shift, which is 0 or one period either way along each
+/// axis.
+#[inline(always)]
+pub fn shift_code(shift: DVec3) -> usize {
+    image_code([
+        period_step(shift.x),
+        period_step(shift.y),
+        period_step(shift.z),
+    ])
+}
+
 /// The shift of each image code in a periodic box of `size` (room for every 5-bit code, so
 /// that looking one up needs no bounds check; codes above 26 are never made).
 pub fn image_shifts(size: DVec3) -> [DVec3; 32] {

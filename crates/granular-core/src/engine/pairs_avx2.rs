@@ -26,7 +26,7 @@ pub(super) fn available() -> bool {
 
 /// A flight record is eight words, two halves of four: (position, t) and (velocity, radius),
 /// each loaded whole; records are 64-byte aligned, so each half is 32-byte aligned.
-const WORDS: i64 = (std::mem::size_of::<Flight>() / 8) as i64;
+const WORDS: usize = std::mem::size_of::<Flight>() / 8;
 const _: () = assert!(WORDS == 8 && std::mem::align_of::<Flight>() >= 32);
 const _: () = assert!(offset_of!(Flight, position) == 0 && offset_of!(Flight, t) == 24);
 const _: () = assert!(offset_of!(Flight, velocity) == 32 && offset_of!(Flight, radius) == 56);
@@ -84,7 +84,7 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
         // vector per field.
         macro_rules! transposed {
             ($half:expr) => {{
-                let row = |k: usize| _mm256_load_pd(flight.add(j[k] * WORDS as usize + $half));
+                let row = |k: usize| _mm256_load_pd(flight.add(j[k] * WORDS + $half));
                 let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
                 let (t0, t1) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
                 let (t2, t3) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
