@@ -1024,16 +1024,37 @@ impl Simulation {
         1.0 / self.inv_mass_at(self.place_of[i] as usize)
     }
 
+    /// Species of the grain stored at place k; in a scene of one species the array is not
+    /// read, which in a large scene saves a wait on memory at each collision.
+    #[inline]
+    fn species_at(&self, k: usize) -> usize {
+        if self.species_count == 1 {
+            0
+        } else {
+            self.grains.species[k] as usize
+        }
+    }
+
+    /// Neighbour grid of the grain stored at place k; with one grid the array is not read.
+    #[inline]
+    fn level_at(&self, k: usize) -> usize {
+        if self.levels.grids.len() == 1 {
+            0
+        } else {
+            self.grains.level[k] as usize
+        }
+    }
+
     /// Inverse mass of the grain stored at place k.
     #[inline]
     fn inv_mass_at(&self, k: usize) -> f64 {
-        self.inv_mass[self.grains.species[k] as usize]
+        self.inv_mass[self.species_at(k)]
     }
 
     /// Inverse moment of inertia of the grain stored at place k.
     #[inline]
     fn inv_inertia_at(&self, k: usize) -> f64 {
-        self.inv_inertia[self.grains.species[k] as usize]
+        self.inv_inertia[self.species_at(k)]
     }
 
     /// Translational and rotational kinetic energy now.
@@ -1281,7 +1302,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             self.sim.now = t;
             self.sim.counters.events += 1;
             if prefetching {
-                self.prefetch_likely_next();
+                self.prefetch_upcoming();
             }
             match self.sim.events[i].kind() {
                 Kind::Pair {
@@ -1312,23 +1333,42 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
     }
 
-    /// Starts loading what the event after this one will most likely read: its grain, the
-    /// first grain of each cell around it and their queue entries. In a large scene each of
-    /// those is a wait on memory; started now, the waits overlap this event's work.
+    /// Starts loading what the coming events will read, one step of the way for each of the
+    /// next four: in a large scene a grain's neighbours, and its partner's, are a chain of
+    /// waits on memory (its records and cell, the cells' heads or its list, their grains), and
+    /// a step taken an event ahead has that event's time to arrive. The queue's guess of the
+    /// coming grains is nearly always right.
     #[inline]
-    fn prefetch_likely_next(&self) {
+    fn prefetch_upcoming(&self) {
         let sim = &*self.sim;
-        let Some(k) = sim.queue.likely_next() else {
-            return;
+        let [next, second, third, fourth] = sim.queue.upcoming::<4>();
+        let partner = |k: usize| match sim.events[k].kind() {
+            Kind::Pair { partner, .. } => Some(partner as usize),
+            _ => None,
         };
-        self.prefetch_neighbourhood(k);
+        if let Some(k) = fourth {
+            self.prefetch_records(k);
+        }
+        if let Some(k) = third {
+            self.prefetch_heads(k);
+            if let Some(j) = partner(k) {
+                self.prefetch_records(j);
+            }
+        }
+        if let Some(k) = second {
+            self.prefetch_firsts(k);
+            if let Some(j) = partner(k) {
+                self.prefetch_heads(j);
+            }
+        }
+        if let Some(j) = next.and_then(partner) {
+            self.prefetch_firsts(j);
+        }
     }
 
-    /// Starts loading what the coming heating kicks will read. Kicks pick grains all over the
-    /// box, so in a large gas every step from a kicked grain's id to its neighbours is a wait
-    /// on memory: its place, then its cell, then the cells' heads, then their grains. The kick
-    /// order is drawn a round ahead, so the kicks to come are known: this takes one step for
-    /// each of the next four kicks, and each load has a kick's time to arrive.
+    /// Starts loading what the coming heating kicks will read, one step of the way for each of
+    /// the next four kicks. Kicks pick grains all over the box; the kick order is drawn a round
+    /// ahead, so the kicks to come are known.
     #[inline]
     fn prefetch_kicks_ahead(&self) {
         let sim = &*self.sim;
@@ -1338,45 +1378,69 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let per_kick = 2 * kicks.pairs as usize;
         let ahead = |kick: usize| sim.kick_order.upcoming(kick * per_kick, per_kick);
         let place = |id: u32| sim.place_of[id as usize] as usize;
-        let g = &sim.grains;
-        let grids = &sim.levels.grids;
         for &id in ahead(4) {
             prefetch(&sim.place_of[id as usize]);
         }
         for &id in ahead(3) {
-            let k = place(id);
-            prefetch(&g.flight[k]);
-            prefetch(&g.level[k]);
-            // Its level is still on its way, so its cell is asked of every grid.
-            for grid in grids {
-                grid.prefetch_cell_of(k);
-            }
+            self.prefetch_records(place(id));
         }
         for &id in ahead(2) {
-            let k = place(id);
-            let grid = &grids[g.level[k] as usize];
-            grid.prefetch_heads_around(grid.coords(grid.cell_of(k)));
+            self.prefetch_heads(place(id));
         }
         for &id in ahead(1) {
-            self.prefetch_neighbourhood(place(id));
+            self.prefetch_firsts(place(id));
         }
     }
 
-    /// Starts loading grain k, its event and queue entry, and its neighbour list's row or else
-    /// the first grain of each cell around it.
+    /// The first step towards grain k's neighbours: its flight record, counter, event and
+    /// queue entry, and its list's row or else its cell (asked of every grid while its level is
+    /// on its way).
     #[inline]
-    fn prefetch_neighbourhood(&self, k: usize) {
+    fn prefetch_records(&self, k: usize) {
         let sim = &*self.sim;
         let g = &sim.grains;
         prefetch(&g.flight[k]);
+        prefetch(&g.counter[k]);
         prefetch(&sim.events[k]);
         sim.queue.prefetch(k);
-        if let Some(lists) = &sim.lists {
-            lists.prefetch_row(k);
-            return;
+        let grids = &sim.levels.grids;
+        if grids.len() > 1 {
+            prefetch(&g.level[k]);
         }
-        let grid = &sim.levels.grids[g.level[k] as usize];
-        grid.for_each_first_around(grid.coords(grid.cell_of(k)), |j| prefetch(&g.flight[j]));
+        match &sim.lists {
+            Some(lists) => lists.prefetch_row(k),
+            None => grids.iter().for_each(|grid| grid.prefetch_cell_of(k)),
+        }
+    }
+
+    /// The second step, once grain k's records are in: the heads of its 27 cells, or the flight
+    /// records of the grains on its list.
+    #[inline]
+    fn prefetch_heads(&self, k: usize) {
+        let sim = &*self.sim;
+        match &sim.lists {
+            Some(lists) => {
+                for &e in lists.of(k) {
+                    prefetch(&sim.grains.flight[split(e).0]);
+                }
+            }
+            None => {
+                let grid = &sim.levels.grids[sim.level_at(k)];
+                grid.prefetch_heads_around(grid.coords(grid.cell_of(k)));
+            }
+        }
+    }
+
+    /// The third step on cells, once the heads are in: the first grain of each of the 27 cells.
+    #[inline]
+    fn prefetch_firsts(&self, k: usize) {
+        let sim = &*self.sim;
+        if sim.lists.is_none() {
+            let grid = &sim.levels.grids[sim.level_at(k)];
+            grid.for_each_first_around(grid.coords(grid.cell_of(k)), |j| {
+                prefetch(&sim.grains.flight[j])
+            });
+        }
     }
 
     /// Kick or schedule change, whichever is due now.
@@ -1492,7 +1556,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             radius: r,
             ..
         } = g.flight[i];
-        let level = g.level[i] as usize;
+        let level = sim.level_at(i);
         let grid = &sim.levels.grids[level];
         let cell = grid.cell_of(i);
         let k = grid.coords(cell);
@@ -1783,7 +1847,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         self.advance_grain(i);
         let sim = &mut *self.sim;
         sim.counters.cell_crossings += 1;
-        let grid = &mut sim.levels.grids[sim.grains.level[i] as usize];
+        let level = sim.level_at(i);
+        let grid = &mut sim.levels.grids[level];
         let mut k = grid.coords(grid.cell_of(i));
         let count = grid.axes[a].count;
         if upper {
@@ -1872,7 +1937,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 }
             }
         }
-        let (si, sj) = (u32::from(g.species[i]), u32::from(g.species[j]));
+        let (si, sj) = (self.sim.species_at(i) as u32, self.sim.species_at(j) as u32);
         let material = self.sim.material(si, sj);
         let out = collide::<ROUGH>(normal, &self.body(i), &self.body(j), &material, elastic);
         let sim = &mut *self.sim;
@@ -1895,7 +1960,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     fn collide_wall(&mut self, i: usize, normal: DVec3, wall_velocity: DVec3, boundary: Boundary) {
         let elastic = self.protected(i, None);
         let wall = ContactBody::wall(wall_velocity);
-        let material = self.sim.wall_materials[self.sim.grains.species[i] as usize];
+        let material = self.sim.wall_materials[self.sim.species_at(i)];
         let out = collide::<ROUGH>(normal, &self.body(i), &wall, &material, elastic);
         let sim = &mut *self.sim;
         let inv_mass = sim.inv_mass_at(i);

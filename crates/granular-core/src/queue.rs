@@ -146,23 +146,35 @@ impl EventQueue {
         Some((e.grain as usize, e.time))
     }
 
-    /// The grain whose event most likely comes after the earliest one (the smaller child of the
-    /// current heap's root, else the first grain of the next bucket), for prefetching; None
-    /// when neither exists.
+    /// The grains whose events most likely come next after the earliest, in their order, for
+    /// prefetching: the current heap's next `K` after its root (all within its first K levels),
+    /// made up from the next bucket's list, in list order, where the heap has fewer.
     #[inline]
-    pub fn likely_next(&self) -> Option<usize> {
-        match self.heap.len() {
-            0 | 1 => {
-                let b = (self.current + 1) as usize & (self.head.len() - 1);
-                let first = self.head[b];
-                (first != NONE && self.current + 1 < self.horizon).then_some(first as usize)
+    pub fn upcoming<const K: usize>(&self) -> [Option<usize>; K] {
+        let mut next: [Option<&Entry>; K] = [None; K];
+        for e in self.heap.iter().take((1 << (K + 1)) - 1).skip(1) {
+            let mut slot = K;
+            while slot > 0 && next[slot - 1].is_none_or(|o| e.before(o)) {
+                slot -= 1;
             }
-            2 => Some(self.heap[1].grain as usize),
-            _ => {
-                let (a, b) = (&self.heap[1], &self.heap[2]);
-                Some(if a.before(b) { a.grain } else { b.grain } as usize)
+            if slot < K {
+                next.copy_within(slot..K - 1, slot + 1);
+                next[slot] = Some(e);
             }
         }
+        let mut grains = next.map(|e| e.map(|e| e.grain as usize));
+        let found = grains.iter().take_while(|g| g.is_some()).count();
+        if found < K && self.current + 1 < self.horizon {
+            let mut g = self.head[(self.current + 1) as usize & (self.head.len() - 1)];
+            for slot in &mut grains[found..] {
+                if g == NONE {
+                    break;
+                }
+                *slot = Some(g as usize);
+                g = self.next[g as usize];
+            }
+        }
+        grains
     }
 
     /// Starts loading what re-scheduling grain `i` reads.
@@ -574,10 +586,12 @@ mod tests {
         }
     }
 
-    /// The prefetch guess is always a grain of the queue, and whenever the current bucket holds
-    /// two grains or more, it is the one that comes next once the earliest has gone.
+    /// The prefetch guesses are always grains of the queue, and whenever the current bucket
+    /// holds K + 1 grains or more, they are the ones that come next, in order, once the
+    /// earliest has gone.
     #[test]
-    fn the_likely_next_grain_is_the_second_earliest_within_the_current_bucket() {
+    fn the_upcoming_grains_are_the_next_earliest_within_the_current_bucket() {
+        const K: usize = 4;
         let n = 2000;
         let mut rng = Rng::new(11);
         let mut q = EventQueue::new(n);
@@ -585,23 +599,31 @@ mod tests {
             q.schedule(i, 10.0 * rng.uniform());
         }
         let (mut checked, mut guessed) = (0, 0);
-        for _ in 0..n - 1 {
+        for _ in 0..n - K - 1 {
             let (i, _) = q.peek().unwrap();
-            let guess = q.likely_next();
-            let in_heap = q.heap.len() >= 2;
-            q.schedule(i, f64::INFINITY);
-            let (next, _) = q.peek().unwrap();
-            if let Some(k) = guess {
-                assert!(k < n);
+            let guess = q.upcoming::<K>();
+            let in_heap = q.heap.len() > K;
+            let mut order: Vec<(f64, usize)> =
+                q.heap.iter().map(|e| (e.time, e.grain as usize)).collect();
+            order.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            for k in guess.iter().flatten() {
+                assert!(*k < n && *k != i);
                 guessed += 1;
             }
             if in_heap {
-                assert_eq!(guess, Some(next));
+                let expected: Vec<Option<usize>> =
+                    order[1..=K].iter().map(|&(_, g)| Some(g)).collect();
+                assert_eq!(guess.to_vec(), expected);
+                // And they are what the queue gives once the earliest has gone.
+                q.schedule(i, f64::INFINITY);
+                assert_eq!(q.peek().map(|(g, _)| g), guess[0]);
                 checked += 1;
+            } else {
+                q.schedule(i, f64::INFINITY);
             }
         }
         assert!(
-            checked > n / 2 && guessed > checked,
+            checked > n / 4 && guessed > K * checked,
             "{checked} of {guessed}"
         );
     }
