@@ -421,21 +421,21 @@ impl Grid {
         Some((len, own))
     }
 
-    /// Calls `f(j)` for the first grain of each of the 27 cells around the cell with coordinates
-    /// `k`, and starts loading the link to each one's successor: enough to prefetch a
-    /// neighbourhood without waiting on its lists.
+    /// Calls `f` with the first grain of each of the 27 cells around the cell with
+    /// coordinates `k`, and `empty` for each cell that holds none, having started to load the
+    /// grain's link: for prefetching, so without a branch on what the cells hold (which is as
+    /// good as random, and would be mispredicted about once every two cells).
     #[inline]
-    pub fn for_each_first_around(&self, k: [usize; 3], mut f: impl FnMut(usize)) {
+    pub fn for_each_first_around(&self, k: [usize; 3], empty: usize, mut f: impl FnMut(usize)) {
         let [x, y, z] = self.stencil(k);
         for iz in 0..z.len {
             for iy in 0..y.len {
                 let row = z.offset[iz] + y.offset[iy];
                 for ix in 0..x.len {
                     let j = self.head[row + x.offset[ix]];
-                    if j != NONE {
-                        crate::memory::prefetch(&self.next[j as usize]);
-                        f(j as usize);
-                    }
+                    let j = if j == NONE { empty } else { j as usize };
+                    crate::memory::prefetch_element(&self.next, j);
+                    f(j);
                 }
             }
         }

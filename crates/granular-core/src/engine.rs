@@ -17,7 +17,7 @@ use std::f64::consts::TAU;
 use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
-use crate::memory::prefetch;
+use crate::memory::{prefetch, prefetch_element};
 use crate::neighbours::{entry, leave_skin, shift_code, split, NeighbourLists, OWN_IMAGE};
 use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::queue::EventQueue;
@@ -1437,8 +1437,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &*self.sim;
         if sim.lists.is_none() {
             let grid = &sim.levels.grids[sim.level_at(k)];
-            grid.for_each_first_around(grid.coords(grid.cell_of(k)), |j| {
-                prefetch(&sim.grains.flight[j])
+            grid.for_each_first_around(grid.coords(grid.cell_of(k)), k, |j| {
+                prefetch_element(&sim.grains.flight, j)
             });
         }
     }

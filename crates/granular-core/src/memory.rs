@@ -42,6 +42,21 @@ pub fn prefetch<T>(value: &T) {
     let _ = value;
 }
 
+/// [`prefetch`] of element `i` of `slice`, without a bounds check: an index out of range
+/// only starts loading a line that is never read.
+#[inline(always)]
+pub fn prefetch_element<T>(slice: &[T], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch reads nothing into the program and cannot fault, whatever the
+    // address, and `wrapping_add` makes any address without undefined behaviour.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>(slice.as_ptr().wrapping_add(i).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (slice, i);
+}
+
 /// The global allocator that puts allocations of 2 MiB or more on transparent huge pages.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct HugePages;
