@@ -6,7 +6,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::neighbours::{entry, period_step};
+use crate::neighbours::{entry, image_code, period_step};
 use crate::scene::{Scene, Side, Vertical};
 
 pub const NONE: u32 = u32::MAX;
@@ -298,12 +298,9 @@ impl Grid {
             x.offset[1] as i32,
             x.offset[0] as i32,
         );
-        let x_code = _mm_set_epi32(
-            0,
-            period_step(x.shift[2]) + 1,
-            period_step(x.shift[1]) + 1,
-            period_step(x.shift[0]) + 1,
-        );
+        // An image code is the sum of its axes' parts; a step of −1 adds nothing.
+        let x_code = |c: usize| image_code([period_step(x.shift[c]), -1, -1]) as i32;
+        let x_code = _mm_set_epi32(0, x_code(2), x_code(1), x_code(0));
         // Along x the cells are neighbours in the array unless the row wraps or ends.
         let contiguous = x.len == 3 && x.offset[2] == x.offset[0] + 2;
         let heads = head.as_ptr() as *const i32;
@@ -316,7 +313,7 @@ impl Grid {
             for iy in 0..y.len {
                 let (sy, sz) = (period_step(y.shift[iy]), period_step(z.shift[iz]));
                 own &= sy == 0 && sz == 0;
-                rows[row_count] = (z.offset[iz] + y.offset[iy], 3 * (sy + 1) + 9 * (sz + 1));
+                rows[row_count] = (z.offset[iz] + y.offset[iy], image_code([-1, sy, sz]) as i32);
                 row_count += 1;
             }
         }

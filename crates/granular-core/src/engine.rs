@@ -1201,7 +1201,7 @@ fn crowded_neighbourhoods(sim: &Simulation) -> bool {
     let mut grains = 0;
     for s in 0..sample {
         let i = s * n / sample;
-        let grid = &sim.levels.grids[sim.grains.level[i] as usize];
+        let grid = &sim.levels.grids[sim.level_at(i)];
         grid.for_each_neighbour(grid.cell_of(i), |_, _| grains += 1);
     }
     grains >= 6 * sample.max(1)

@@ -31,30 +31,27 @@ use std::alloc::{GlobalAlloc, Layout, System};
 /// for it. A hint only: it never faults and changes no value.
 #[inline(always)]
 pub fn prefetch<T>(value: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch reads nothing into the program and cannot fault, whatever the address;
-    // this one is a valid reference besides.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast::<i8>());
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = value;
+    prefetch_address(value as *const T);
 }
 
 /// [`prefetch`] of element `i` of `slice`, without a bounds check: an index out of range
 /// only starts loading a line that is never read.
 #[inline(always)]
 pub fn prefetch_element<T>(slice: &[T], i: usize) {
+    // `wrapping_add` makes any address without undefined behaviour.
+    prefetch_address(slice.as_ptr().wrapping_add(i));
+}
+
+#[inline(always)]
+fn prefetch_address<T>(address: *const T) {
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch reads nothing into the program and cannot fault, whatever the
-    // address, and `wrapping_add` makes any address without undefined behaviour.
+    // SAFETY: a prefetch reads nothing into the program and cannot fault, whatever the address.
     unsafe {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>(slice.as_ptr().wrapping_add(i).cast::<i8>());
+        _mm_prefetch::<_MM_HINT_T0>(address.cast::<i8>());
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (slice, i);
+    let _ = address;
 }
 
 /// The global allocator that puts allocations of 2 MiB or more on transparent huge pages.
