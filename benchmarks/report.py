@@ -80,6 +80,9 @@ class Tier:
     #: (the two sides then share the machine's state of the moment); run where both sizes are.
     growth_sizes: tuple[int, int] = TARGET_GROWTH_SIZES
     growth_rounds: int = 6
+    #: Timed events of each replica, and rounds of one-after-another against all-at-once.
+    replica_events: int = 1_000_000
+    replica_rounds: int = 4
 
 
 TIERS = {
@@ -90,7 +93,7 @@ TIERS = {
         crossover_velocities=(0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
         root_tolerances=(1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4),
         cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0), neighbour_skins=(0.0, 0.05, 0.1, 0.15, 0.25, 0.4, 0.6),
-        overhead_events=1_000_000, overhead_repeats=10,
+        overhead_events=1_000_000, overhead_repeats=10, replica_events=2_000_000, replica_rounds=6,
     ),
     "quick": Tier(
         name="quick", sizes=(1_000, 10_000), warmup_collisions=20, heated_warmup_collisions=10,
@@ -108,6 +111,7 @@ TIERS = {
         gas_events=20_000, layer_warmup_cycles=0, layer_cycles=1 / 32, readings_per_cycle=32,
         contact_times=(1e-5, 1e-4), crossover_velocities=(1.0, 3.0), root_tolerances=(1e-12, 1e-6),
         cell_widths=(1.0, 2.0), neighbour_skins=(0.0, 0.25), overhead_events=20_000, overhead_repeats=2, b4_side=40.0, b5_length=100.0,
+        replica_events=20_000, replica_rounds=1,
     ),
 }
 
@@ -472,6 +476,67 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     return record
 
 
+def replicas(tier: Tier) -> dict:
+    """Replicas: one B1 gas at φ = 0.30 and N = 10 976 per usable core (seeds 1, 2, …), each
+    equilibrated, then ``tier.replica_rounds`` rounds of ``tier.replica_events`` events each:
+    one after another (``sim.run``), then all at once (``gr.run_replicas``). The speed-up is
+    the one-after-another time over the all-at-once time; other work only slows a run, so the
+    fastest of each side judges, and the median of the rounds' ratios shows the noise."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    record = {"scene": "B1", "variant": "φ=0.30", "n": REFERENCE_N, "replicas": cores,
+              "events": tier.replica_events, "sequential_seconds": [], "parallel_seconds": []}
+    if cores < 2:
+        record["skipped"] = "one usable core"
+        say("replicas: not measured (one usable core)")
+        return record
+    sims = [gr.Simulation(gr.Scene.elastic_gas(REFERENCE_N, 0.30, seed=seed)) for seed in range(1, cores + 1)]
+    for sim in sims:
+        equilibrate_gas(sim, tier)
+    for _ in range(tier.replica_rounds):
+        start = time.perf_counter()
+        for sim in sims:
+            sim.run(events=tier.replica_events)
+        record["sequential_seconds"].append(time.perf_counter() - start)
+        start = time.perf_counter()
+        gr.run_replicas(sims, events=tier.replica_events)
+        record["parallel_seconds"].append(time.perf_counter() - start)
+    record["speedup"] = min(record["sequential_seconds"]) / min(record["parallel_seconds"])
+    ratios = np.array(record["sequential_seconds"]) / np.array(record["parallel_seconds"])
+    record["speedup_median"] = float(np.median(ratios))
+    record.update(machine_scaling(sims[0], cores, tier))
+    say(f"replicas: {cores} B1 gases of {REFERENCE_N} grains, {tier.replica_events} events each: "
+        f"{record['speedup']:.2f}× faster all at once than one after another (fastest runs; median of "
+        f"{len(ratios)} rounds {record['speedup_median']:.2f}×); {cores} separate processes at once: "
+        f"{record['process_speedup']:.2f}×")
+    return record
+
+
+def machine_scaling(sim: gr.Simulation, cores: int, tier: Tier) -> dict:
+    """What the machine itself gives to work that shares nothing: the same run (``sim``'s scene,
+    ``tier.replica_events`` events after a short warm-up) in one process alone, then in ``cores``
+    processes at once, ``tier.replica_rounds`` times. Their throughput over the lone process's
+    (fastest of each side) is the most any parallel code can reach here: cores that share a
+    chip's power, caches and memory, or a host's, give less than one run's speed each."""
+    alone, together = [], []
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "scene.toml"
+        path.write_text(sim.scene.to_toml())
+        command = [sys.executable, __file__, "--python-rate", str(path), str(sim.n), str(tier.replica_events)]
+
+        def seconds(process: subprocess.Popen) -> float:
+            out, _ = process.communicate()
+            if process.returncode != 0:
+                raise subprocess.CalledProcessError(process.returncode, command)
+            return json.loads(out.strip().splitlines()[-1])["seconds"]
+
+        for _ in range(tier.replica_rounds):
+            alone.append(seconds(subprocess.Popen(command, stdout=subprocess.PIPE, text=True)))
+            processes = [subprocess.Popen(command, stdout=subprocess.PIPE, text=True) for _ in range(cores)]
+            together.append(max(seconds(p) for p in processes))
+    return {"process_alone_seconds": alone, "process_together_seconds": together,
+            "process_speedup": cores * min(alone) / min(together)}
+
+
 # ----------------------------------------------------------------------------------- machine
 
 def machine() -> dict:
@@ -700,6 +765,18 @@ def targets(results: dict) -> list[list]:
         ratio = fastest(runs)["seconds_per_collision"] / reference["seconds_per_collision"]
         rows.append([f"{scene}: time per pair collision over B1's (φ = 0.30, N = {REFERENCE_N})", "≤ 2",
                      f"{g(ratio)} (fastest runs of each)", verdict(ratio <= 2.0)])
+    rep = results["replicas"]
+    wanted = f"≥ {0.9 * rep['replicas']:.1f}× ({rep['replicas']} cores)"
+    if "speedup" in rep:
+        rows.append([f"Replicas: {rep['replicas']} B1 gases (φ = 0.30, N = {rep['n']}) in one call, against "
+                     "one after another", wanted,
+                     f"{rep['speedup']:.2f}× (fastest runs; median of {len(rep['parallel_seconds'])} rounds "
+                     f"{rep['speedup_median']:.2f}×; {rep['replicas']} separate processes at once reach "
+                     f"{rep['process_speedup']:.2f}× on this machine)",
+                     verdict(rep["speedup"] >= 0.9 * rep["replicas"])])
+    else:
+        rows.append(["Replicas in one call, against one after another", wanted,
+                     f"not measured ({rep['skipped']})", verdict(None)])
     o = results["overhead"]
     if "overhead" in o:
         # Interference only ever slows a run, so the fastest runs judge; the pair mean shows the noise.
@@ -941,6 +1018,29 @@ def write_report(results: dict, out: Path) -> None:
         lines += table(["run from", "seconds", "events/s"], rows)
         lines += [f"Rust not run: {o['rust_skipped']}.", ""]
 
+    rep = results["replicas"]
+    lines += ["## Replicas", "",
+              f"{rep['replicas']} B1 gases at φ = 0.30 of {rep['n']} grains each (seeds 1 to {rep['replicas']}), "
+              f"equilibrated, then in each round {rep['events']} events of each: one after another by "
+              "`sim.run(events=...)`, then all at once by `gr.run_replicas(sims, events=...)` (the engine's "
+              "thread pool, one replica per thread). Each replica follows the same trajectory either way; the "
+              "speed-up is the first time over the second.", ""]
+    if "speedup" in rep:
+        lines += table(["round", "one after another (s)", "all at once (s)", "speed-up"],
+                       [[k + 1, g(a, 4), g(b, 4), f"{a / b:.2f}×"]
+                        for k, (a, b) in enumerate(zip(rep["sequential_seconds"], rep["parallel_seconds"],
+                                                       strict=True))])
+        lines += [f"Fastest of each side: {rep['speedup']:.2f}×.", "",
+                  f"What the machine gives to work that shares nothing: the same run ({rep['events']} events "
+                  f"of seed 1's scene after {rep['n']} warm-up events, from its TOML) in one process alone and "
+                  f"in {rep['replicas']} processes at once, {len(rep['process_alone_seconds'])} times; "
+                  "throughput over the lone process's, fastest of each side: "
+                  f"**{rep['process_speedup']:.2f}×**, the most any parallel code reaches here. Every run, "
+                  f"alone: {', '.join(f'{s:.3f}' for s in rep['process_alone_seconds'])} s; at once (the "
+                  f"slowest of each): {', '.join(f'{s:.3f}' for s in rep['process_together_seconds'])} s.", ""]
+    else:
+        lines += [f"Not measured: {rep['skipped']}.", ""]
+
     lines += ["## What the columns mean", "",
               "- **events/s**: events of every kind (pair, plate and wall collisions, cell crossings, stale "
               "pair events predicted again, heating kicks) per second of wall time.",
@@ -1031,6 +1131,8 @@ def main(argv: list[str] | None = None) -> int:
     results["memory"] = memory(tier.sizes)
     say("-- the Python layer")
     results["overhead"] = python_overhead(tier, args.skip_rust)
+    say("-- replicas")
+    results["replicas"] = replicas(tier)
     results["seconds"] = time.perf_counter() - started
 
     pictures = figures(results, out)

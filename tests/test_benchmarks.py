@@ -27,7 +27,7 @@ def test_smoke_report_writes_every_file_and_scene(tmp_path):
     speed = report.split("Speed:", 1)[1].split("The error each ran at:", 1)[0]
     scenes = set(re.findall(r"^\| (B\d) \|", speed, flags=re.MULTILINE))
     assert scenes == {"B1", "B2", "B3", "B4", "B5"}
-    for heading in ("## Targets", "## Rate against N", "## Memory", "## The Python layer"):
+    for heading in ("## Targets", "## Rate against N", "## Memory", "## The Python layer", "## Replicas"):
         assert heading in report
 
     results = json.loads((out / "results.json").read_text())
@@ -44,6 +44,12 @@ def test_smoke_report_writes_every_file_and_scene(tmp_path):
     assert all((r["neighbour_skin"] > 0) == (r["knob"] > 0) for r in results["knobs"]["neighbour_skin"])
     assert {m["kind"] for m in results["memory"]} == {"smooth", "smooth dense", "rough"}
     assert "### Neighbour-list skin (B1)" in report
+    # one replica per usable core, timed both ways in each round
+    replicas = results["replicas"]
+    assert replicas["replicas"] >= 1
+    if replicas["replicas"] > 1:
+        assert len(replicas["sequential_seconds"]) == len(replicas["parallel_seconds"]) == 1
+        assert replicas["speedup"] > 0 and replicas["process_speedup"] > 0
     assert results["machine"]["commit"]
     # every measurement printed its line as it finished
     assert result.stdout.count("events/s") >= len(results["gases"]) + 3
