@@ -1813,7 +1813,15 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
         let p = f.position;
         let lists = sim.lists.as_mut().expect("rebuilding a list");
-        lists.detach(i);
+        if self.four_wide {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the processor has AVX2.
+            unsafe {
+                lists.detach_avx2(i)
+            };
+        } else {
+            lists.detach(i);
+        }
         lists.centre[i] = p;
         let grid = &mut sim.levels.grids[0];
         let cell = grid.locate(p);

@@ -137,9 +137,63 @@ impl NeighbourLists {
         let (len, entries) = (self.len.as_mut_slice(), self.entries.as_mut_slice());
         for k in i * capacity..i * capacity + len[i] as usize {
             let (j, _) = split(entries[k]);
-            let row = &mut entries[j * capacity..j * capacity + len[j] as usize];
-            if let Some(m) = row.iter().position(|&x| (x & PLACE_MASK) as usize == i) {
-                row[m] = row[row.len() - 1];
+            let start = j * capacity;
+            Self::take_off(&mut entries[start..start + len[j] as usize], &mut len[j], i);
+        }
+        len[i] = 0;
+    }
+
+    /// Takes grain i off a row of `len` entries, the last entry taking its slot.
+    #[inline]
+    fn take_off(row: &mut [u32], len: &mut u32, i: usize) {
+        if let Some(m) = row.iter().position(|&x| (x & PLACE_MASK) as usize == i) {
+            row[m] = row[row.len() - 1];
+            *len -= 1;
+        }
+    }
+
+    /// [`detach`](Self::detach), finding i in each neighbour's row eight entries at a time
+    /// and without a branch on where: the search's exit is as good as random, and a branch on
+    /// it is mispredicted about once a row.
+    ///
+    /// # Safety
+    /// The processor must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn detach_avx2(&mut self, i: usize) {
+        use std::arch::x86_64::*;
+        let capacity = self.capacity;
+        let (len, entries) = (self.len.as_mut_slice(), self.entries.as_mut_slice());
+        let (place_mask, own) = (
+            _mm256_set1_epi32(PLACE_MASK as i32),
+            _mm256_set1_epi32(i as i32),
+        );
+        let lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+        for k in i * capacity..i * capacity + len[i] as usize {
+            let (j, _) = split(entries[k]);
+            let (start, n) = (j * capacity, len[j] as usize);
+            if n > 64 {
+                // A row widened past one mask's bits, far beyond what a fluid needs.
+                Self::take_off(&mut entries[start..start + n], &mut len[j], i);
+                continue;
+            }
+            let row = entries[start..start + n].as_ptr() as *const i32;
+            // Bit m of `found` is set where entry m names i (only the row's n entries are read).
+            let mut found = 0u64;
+            for chunk in 0..n.div_ceil(8) {
+                let room = _mm256_set1_epi32((n - 8 * chunk) as i32);
+                let inside = _mm256_cmpgt_epi32(room, lane);
+                // SAFETY: the mask loads only lanes below n − 8·chunk, within the row.
+                let x = unsafe { _mm256_maskload_epi32(row.add(8 * chunk), inside) };
+                let hit = _mm256_and_si256(
+                    _mm256_cmpeq_epi32(_mm256_and_si256(x, place_mask), own),
+                    inside,
+                );
+                found |= (_mm256_movemask_ps(_mm256_castsi256_ps(hit)) as u64) << (8 * chunk);
+            }
+            if found != 0 {
+                let m = found.trailing_zeros() as usize;
+                entries[start + m] = entries[start + n - 1];
                 len[j] -= 1;
             }
         }
@@ -278,6 +332,42 @@ mod tests {
         }
         assert_eq!(leave_skin(from, DVec3::ZERO, skin), f64::INFINITY);
         assert_eq!(leave_skin(DVec3::new(0.2, 0.0, 0.0), v, skin), 0.0);
+    }
+
+    /// The eight-wide search takes off the same entries as the scalar one and leaves every
+    /// row in the same order, on random symmetric lists whose rows run from empty to past the
+    /// 64 entries the wide search covers.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_wide_detach_leaves_the_rows_the_scalar_one_leaves() {
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = crate::rng::Rng::new(5);
+        let n = 200;
+        let mut lists = NeighbourLists::new(0.1, 1.2, vec![DVec3::ZERO; n], 4);
+        for i in 0..n {
+            // Grains 0..4 list nearly everyone, so their rows pass 64 entries.
+            let share = if i < 4 { 0.9 } else { 0.04 };
+            for j in i + 1..n {
+                if rng.uniform() < share {
+                    let code = (rng.next_u64() % 27) as usize;
+                    lists.push(i, j, code);
+                    lists.push(j, i, 26 - code);
+                }
+            }
+        }
+        assert!(lists.of(0).len() > 64);
+        assert_eq!(lists.check(n), Ok(()));
+        let mut wide = lists.clone();
+        for _ in 0..120 {
+            let i = (rng.next_u64() % n as u64) as usize;
+            lists.detach(i);
+            // SAFETY: the processor has AVX2.
+            unsafe { wide.detach_avx2(i) };
+            assert_eq!(wide.len, lists.len);
+            assert_eq!(wide.entries, lists.entries);
+        }
     }
 
     #[test]

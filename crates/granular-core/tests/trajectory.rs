@@ -55,6 +55,15 @@ fn vibrated_layer_trajectory_is_unchanged() {
     assert_eq!(hash, LAYER, "got {hash:#x}");
 }
 
+/// A dense gas runs on neighbour lists (the default at φ ≥ 1/3): their rebuilds, rows and
+/// searches must leave its run alone too. Fingerprinted on the code from before the rows were
+/// given less room and searched eight entries at a time, which both leave it as it was.
+#[test]
+fn dense_gas_on_neighbour_lists_trajectory_is_unchanged() {
+    let hash = fingerprint(elastic_gas(2000, 0.45, 1).unwrap(), 300_000);
+    assert_eq!(hash, DENSE_GAS, "got {hash:#x}");
+}
+
 /// 40 000 grains hold more state than a core's own cache, so the engine prefetches (the next
 /// event's neighbourhood, and in a heated gas the coming kicks'); the fingerprints were taken
 /// before prefetching existed.
@@ -107,5 +116,6 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
 
 const GAS: u64 = 0x365cc19300a90485;
 const LAYER: u64 = 0xa99c90aa1eece9ca;
+const DENSE_GAS: u64 = 0xd8651d5d43d63e60;
 const LARGE_GAS: u64 = 0x82e6a6961e75461c;
 const LARGE_HEATED_GAS: u64 = 0x7029edf95d544d15;
