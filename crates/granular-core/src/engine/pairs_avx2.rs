@@ -33,8 +33,8 @@ const _: () = assert!(offset_of!(Flight, velocity) == 32 && offset_of!(Flight, r
 const _: () = assert!(std::mem::size_of::<DVec3>() == 24);
 
 /// The pair test of a grain (at p with velocity v and radius r, now) against every entry (a
-/// grain and the image it is seen at, as on a neighbour list), four at a time and the rest one
-/// by one, keeping the earliest contact in `best`. Without `SHIFTED` every entry is seen at
+/// grain and the image it is seen at, as on a neighbour list), four at a time, keeping the
+/// earliest contact in `best`. Without `SHIFTED` every entry is seen at
 /// its own position and `shift` is not read.
 ///
 /// # Safety
@@ -73,12 +73,16 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
     let (zero, minus_two, slack) = (splat!(0.0), splat!(-2.0), splat!(1.0 + 1e-12));
     let sign = splat!(-0.0);
     let (g, half_g) = (splat!(partners.gravity), splat!(0.5 * partners.gravity));
-    let mut groups = entries.chunks_exact(4);
-    for group in &mut groups {
+    let lane = _mm256_set_epi64x(3, 2, 1, 0);
+    for group in entries.chunks(4) {
+        // A last group of fewer than four repeats its last entry in the lanes left over, which
+        // take no part: a scalar test there would branch on data, mispredicted about once a
+        // test.
+        let live = group.len();
         let mut j = [0usize; 4];
         let mut code = [0usize; 4];
         for k in 0..4 {
-            (j[k], code[k]) = split(group[k]);
+            (j[k], code[k]) = split(group[k.min(live - 1)]);
         }
         // The four flight records, each two halves of four words, transposed into one
         // vector per field.
@@ -138,7 +142,8 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
             _mm256_sub_pd(vz, wz),
         );
         let b = dot!(drx, dry, drz, dvx, dvy, dvz);
-        let approaching = _mm256_cmp_pd::<_CMP_LT_OQ>(b, zero);
+        let taken = _mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_set1_epi64x(live as i64), lane));
+        let approaching = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(b, zero), taken);
         if _mm256_movemask_pd(approaching) == 0 {
             continue;
         }
@@ -184,15 +189,6 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
                 };
             }
         }
-    }
-    for &entry in groups.remainder() {
-        let (j, code) = split(entry);
-        let image = if SHIFTED {
-            super::Image::Shifted(shift[code & 31])
-        } else {
-            super::Image::Own
-        };
-        partners.pair_test(p, v, r, j, image, best);
     }
 }
 
