@@ -1562,22 +1562,33 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let k = grid.coords(cell);
         let mut best = NO_EVENT;
 
-        // Leaving the cell. Under gravity only z sees a parabola.
+        // Leaving the cell: the earliest face (the lowest axis on a tie). Under gravity only z
+        // sees a parabola. Which face and which way are as good as random, so both are chosen
+        // without branches.
+        let mut cross = (f64::INFINITY, 0u8, false);
         for a in 0..3 {
             let axis = &grid.axes[a];
             let (lo, hi) = (axis.lower(k[a]), axis.upper(k[a]));
-            let accel = if GRAVITY && a == 2 { sim.gravity } else { 0.0 };
-            if let Some((dt, upper)) = leave_slab(p[a], v[a], accel, lo, hi) {
-                if now + dt < best.time {
-                    best = Event {
-                        time: now + dt,
-                        kind: Kind::Cross {
-                            axis: a as u8,
-                            upper,
-                        },
-                    };
-                }
-            }
+            let (dt, upper) = if GRAVITY && a == 2 {
+                leave_slab(p[a], v[a], sim.gravity, lo, hi).unwrap_or((f64::INFINITY, false))
+            } else {
+                leave_face(p[a], v[a], lo, hi)
+            };
+            let t = now + dt;
+            cross = if t < cross.0 {
+                (t, a as u8, upper)
+            } else {
+                cross
+            };
+        }
+        if cross.0 < best.time {
+            best = Event {
+                time: cross.0,
+                kind: Kind::Cross {
+                    axis: cross.1,
+                    upper: cross.2,
+                },
+            };
         }
 
         // Side walls, only from the cells next to them.
@@ -2249,38 +2260,39 @@ fn nearest_image(d: f64, length: f64) -> f64 {
     d - length * images
 }
 
-/// Time to leave the slab [lo, hi] for a point at x moving at v with acceleration −accel, and
-/// whether it leaves through the top. A point on the wrong side by round-off leaves at once
-/// only if it is moving out; one that has just come in stays.
+/// Time to leave the slab [lo, hi] for a point at x moving at v, +∞ for never, and whether it
+/// leaves through the top. A point on the wrong side by round-off leaves at once only if it is
+/// moving out; one that has just come in stays. The face ahead is chosen, and the time to it
+/// computed, with no branch on the direction.
+#[inline(always)]
+fn leave_face(x: f64, v: f64, lo: f64, hi: f64) -> (f64, bool) {
+    let upper = v > 0.0;
+    let face = if upper { hi } else { lo };
+    let dt = ((face - x) / v).max(0.0);
+    let leaves = (upper || v < 0.0) && face.is_finite();
+    (if leaves { dt } else { f64::INFINITY }, upper)
+}
+
+/// [`leave_face`] under gravity, accelerating at −accel < 0: None for never.
 #[inline]
 fn leave_slab(x: f64, v: f64, accel: f64, lo: f64, hi: f64) -> Option<(f64, bool)> {
-    if accel == 0.0 {
-        if v > 0.0 && hi.is_finite() {
-            Some((((hi - x) / v).max(0.0), true))
-        } else if v < 0.0 && lo.is_finite() {
-            Some((((lo - x) / v).max(0.0), false))
-        } else {
-            None
+    // Upwards through hi happens only while still rising.
+    if v > 0.0 && hi.is_finite() {
+        if let Some(dt) = rise_to(hi - x, v, accel) {
+            return Some((dt, true));
         }
-    } else {
-        // Upwards through hi happens only while still rising.
-        if v > 0.0 && hi.is_finite() {
-            if let Some(dt) = rise_to(hi - x, v, accel) {
-                return Some((dt, true));
-            }
-        }
-        if lo.is_finite() {
-            // Downwards through lo: the later root of x + v t − accel t²/2 = lo.
-            let disc = v * v + 2.0 * accel * (x - lo);
-            let dt = if disc <= 0.0 {
-                0.0
-            } else {
-                ((v + disc.sqrt()) / accel).max(0.0)
-            };
-            return Some((dt, false));
-        }
-        None
     }
+    if lo.is_finite() {
+        // Downwards through lo: the later root of x + v t − accel t²/2 = lo.
+        let disc = v * v + 2.0 * accel * (x - lo);
+        let dt = if disc <= 0.0 {
+            0.0
+        } else {
+            ((v + disc.sqrt()) / accel).max(0.0)
+        };
+        return Some((dt, false));
+    }
+    None
 }
 
 /// Time for a point at (x, y) from the axis, moving at (vx, vy), to reach distance `reach` from
