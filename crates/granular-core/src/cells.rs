@@ -334,22 +334,28 @@ impl Grid {
         };
         let none8 = _mm256_set1_epi32(-1);
         let has8 = |x: __m256i| _mm256_xor_si256(_mm256_cmpeq_epi32(x, none8), none8);
+        // Two rows at a time, in the two halves of each vector. Each lane's grains are h, then
+        // a (h's successor), then b; NONE stays NONE. The three levels of every pair of rows are
+        // read first, with nothing between them that waits on a load, so that the pairs' chains
+        // of loads overlap instead of each waiting for the one before.
+        let pairs = row_count.div_ceil(2);
+        let mut levels = [(none8, none8, none8); 5];
+        for (level, pair) in levels.iter_mut().zip(rows[..row_count].chunks(2)) {
+            let (first, second) = (pair[0], pair.get(1).copied());
+            let h = _mm256_set_m128i(second.map_or(none, |r| heads_of(r.0)), heads_of(first.0));
+            // SAFETY: only lanes holding a grain (below next.len()) are loaded.
+            let a = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, h, has8(h)) };
+            // SAFETY: as above.
+            let b = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, a, has8(a)) };
+            *level = (h, a, b);
+        }
         let mut len = 0;
-        // Two rows at a time, in the two halves of each vector.
-        for pair in rows[..row_count].chunks(2) {
+        for (&(h, a, b), pair) in levels[..pairs].iter().zip(rows[..row_count].chunks(2)) {
             if len + 24 > out.len() {
                 return None;
             }
             let (first, second) = (pair[0], pair.get(1).copied());
-            let h = _mm256_set_m128i(second.map_or(none, |r| heads_of(r.0)), heads_of(first.0));
-            // Each lane's grains are h, then a (h's successor), then b; NONE stays NONE.
-            let h_in = has8(h);
-            // SAFETY: only lanes holding a grain (below next.len()) are loaded.
-            let a = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, h, h_in) };
-            let a_in = has8(a);
-            // SAFETY: as above.
-            let b = unsafe { _mm256_mask_i32gather_epi32::<4>(none8, links, a, a_in) };
-            let b_in = has8(b);
+            let (h_in, a_in, b_in) = (has8(h), has8(a), has8(b));
             // The fourth grains, whose cells go on in a loop (rare below φ ≈ 0.5). Looked
             // for only where a cell has a third: at φ = 0.30 most pairs of rows have none, the
             // branch is predicted well and saves a gather (3–5% of the time).
