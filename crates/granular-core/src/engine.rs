@@ -18,7 +18,9 @@ use crate::cells::Grid;
 use crate::collision::{collide, ContactBody, Material};
 use crate::error::{Error, Result};
 use crate::memory::{prefetch, prefetch_element};
-use crate::neighbours::{entry, leave_skin, shift_code, split, NeighbourLists, OWN_IMAGE};
+use crate::neighbours::{
+    entry, leave_skin, shift_code, split, within_reach, NeighbourLists, OWN_IMAGE,
+};
 use crate::plate::{contact_tolerance, Drive, PlateMotion};
 use crate::queue::EventQueue;
 use crate::rng::Rng;
@@ -1840,25 +1842,43 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             grid.move_to(i, cell);
         }
         // The walk only reads centres, gathering the grains to list; the rows change after it.
-        // Written out as in `predict`: one walk shared through a closure taking the image cost
-        // 7–11% more instructions per event.
-        let near = &mut self.candidates;
-        near.clear();
         let (centre, reach) = (lists.centre.as_slice(), lists.reach);
         let k = grid.coords(cell);
-        let inside = grid.for_each_neighbour_inside(k, |j| {
-            if j != i {
-                entry_if_near(near, centre, reach, p, j, Image::Own);
+        let near = &mut self.candidates;
+        if self.four_wide {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the processor has AVX2, and every gathered entry names a grain of this
+            // simulation with an image code below 27.
+            unsafe {
+                let (len, _) = grid.gather_around(k, near);
+                let kept = crate::neighbours::keep_within_reach(
+                    &mut near[..len],
+                    centre,
+                    &self.image_shift,
+                    p,
+                    reach,
+                    i,
+                );
+                lists.join(i, &near[..kept]);
             }
-        });
-        if !inside {
-            grid.for_each_neighbour_at(k, |j, shift| {
+        } else {
+            // Written out as in `predict`: one walk shared through a closure taking the image
+            // cost 7–11% more instructions per event.
+            near.clear();
+            let inside = grid.for_each_neighbour_inside(k, |j| {
                 if j != i {
-                    entry_if_near(near, centre, reach, p, j, Image::Shifted(shift));
+                    entry_if_near(near, centre, reach, p, j, Image::Own);
                 }
             });
+            if !inside {
+                grid.for_each_neighbour_at(k, |j, shift| {
+                    if j != i {
+                        entry_if_near(near, centre, reach, p, j, Image::Shifted(shift));
+                    }
+                });
+            }
+            lists.join(i, near);
         }
-        lists.join(i, near);
         self.predict_listed(i);
     }
 
@@ -2151,11 +2171,12 @@ fn entry_if_near(
     j: usize,
     image: Image,
 ) {
-    let (d, code) = match image {
-        Image::Own => (c - centre[j], OWN_IMAGE),
-        Image::Shifted(shift) => (c - (centre[j] + shift), shift_code(shift)),
+    // Adding −0 changes no number, and the compiler leaves it out.
+    let (shift, code) = match image {
+        Image::Own => (DVec3::splat(-0.0), OWN_IMAGE),
+        Image::Shifted(shift) => (shift, shift_code(shift)),
     };
-    if d.length_squared() < reach * reach {
+    if within_reach(centre, j, shift, c, reach) {
         near.push(entry(j, code));
     }
 }

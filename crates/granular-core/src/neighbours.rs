@@ -313,6 +313,120 @@ pub fn leave_skin(from: DVec3, v: DVec3, skin: f64) -> f64 {
     }
 }
 
+/// Whether the centre of the grain at place j, seen at the image `shift`, lies within `reach`
+/// of `c`: the test that decides what a rebuilt list holds. The four-wide filter
+/// [`keep_within_reach`] does these operations in this order.
+#[inline(always)]
+pub fn within_reach(centre: &[DVec3], j: usize, shift: DVec3, c: DVec3, reach: f64) -> bool {
+    (c - (centre[j] + shift)).length_squared() < reach * reach
+}
+
+/// Keeps, in their order, the entries of `near` (as on a list: a grain and the image it is
+/// seen at) that do not name grain `i` and are [`within_reach`] of `c`, moving them to the
+/// front; returns how many were kept. Four entries at a time, each lane doing the scalar
+/// test's arithmetic in its order (no fused multiply-add), so the list is bit for bit the
+/// scalar one's. Adding a zero shift for an entry at its own image changes no square distance.
+///
+/// # Safety
+/// The processor must support AVX2, and every entry must name a grain of `centre` with an
+/// image code below 32.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+pub unsafe fn keep_within_reach(
+    near: &mut [u32],
+    centre: &[DVec3],
+    shift: &[DVec3; 32],
+    c: DVec3,
+    reach: f64,
+    i: usize,
+) -> usize {
+    use std::arch::x86_64::*;
+    const _: () = assert!(std::mem::size_of::<DVec3>() == 24);
+    // For each mask of kept lanes, the byte shuffle that moves them to the front in order.
+    const COMPRESS: [[u8; 16]; 16] = {
+        let mut table = [[0x80u8; 16]; 16];
+        let mut mask = 0;
+        while mask < 16 {
+            let (mut lane, mut kept) = (0, 0);
+            while lane < 4 {
+                if mask & (1 << lane) != 0 {
+                    let mut b = 0;
+                    while b < 4 {
+                        table[mask][4 * kept + b] = (4 * lane + b) as u8;
+                        b += 1;
+                    }
+                    kept += 1;
+                }
+                lane += 1;
+            }
+            mask += 1;
+        }
+        table
+    };
+    let centres = centre.as_ptr() as *const f64;
+    let shifts = shift.as_ptr() as *const f64;
+    let (cx, cy, cz) = (
+        _mm256_set1_pd(c.x),
+        _mm256_set1_pd(c.y),
+        _mm256_set1_pd(c.z),
+    );
+    let reach2 = _mm256_set1_pd(reach * reach);
+    let (place_mask, self_entry) = (_mm_set1_epi32(PLACE_MASK as i32), _mm_set1_epi32(i as i32));
+    let three = _mm_set1_epi32(3);
+    let len = near.len();
+    let out = near.as_mut_ptr();
+    let mut kept = 0;
+    let mut k = 0;
+    while k + 4 <= len {
+        // SAFETY: k + 4 ≤ len; entries kept so far are written at or before where they were read.
+        unsafe {
+            let entries = _mm_loadu_si128(out.add(k) as *const __m128i);
+            let place = _mm_and_si128(entries, place_mask);
+            let code = _mm_srli_epi32::<{ PLACE_BITS as i32 }>(entries);
+            let (at, by) = (_mm_mullo_epi32(place, three), _mm_mullo_epi32(code, three));
+            let x = _mm256_add_pd(
+                _mm256_i32gather_pd::<8>(centres, at),
+                _mm256_i32gather_pd::<8>(shifts, by),
+            );
+            let y = _mm256_add_pd(
+                _mm256_i32gather_pd::<8>(centres.add(1), at),
+                _mm256_i32gather_pd::<8>(shifts.add(1), by),
+            );
+            let z = _mm256_add_pd(
+                _mm256_i32gather_pd::<8>(centres.add(2), at),
+                _mm256_i32gather_pd::<8>(shifts.add(2), by),
+            );
+            let (dx, dy, dz) = (
+                _mm256_sub_pd(cx, x),
+                _mm256_sub_pd(cy, y),
+                _mm256_sub_pd(cz, z),
+            );
+            let d2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            let near_mask = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d2, reach2));
+            let own_mask = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(place, self_entry)));
+            let mask = (near_mask & !own_mask) as usize;
+            let order = _mm_loadu_si128(COMPRESS[mask].as_ptr() as *const __m128i);
+            _mm_storeu_si128(
+                out.add(kept) as *mut __m128i,
+                _mm_shuffle_epi8(entries, order),
+            );
+            kept += mask.count_ones() as usize;
+        }
+        k += 4;
+    }
+    for k in k..len {
+        let (j, code) = split(near[k]);
+        if j != i && within_reach(centre, j, shift[code], c, reach) {
+            near[kept] = near[k];
+            kept += 1;
+        }
+    }
+    kept
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -332,6 +446,58 @@ mod tests {
         }
         assert_eq!(leave_skin(from, DVec3::ZERO, skin), f64::INFINITY);
         assert_eq!(leave_skin(DVec3::new(0.2, 0.0, 0.0), v, skin), 0.0);
+    }
+
+    /// The four-wide filter keeps the entries the scalar test keeps, in their order, on random
+    /// crowds at every image, some grains exactly at the reach, the grain itself among them.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_wide_filter_keeps_what_the_scalar_test_keeps() {
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = crate::rng::Rng::new(9);
+        let size = DVec3::new(6.0, 7.0, 8.0);
+        let shift = image_shifts(size);
+        let reach = 1.5;
+        let mut kept_any = 0;
+        for trial in 0..2000 {
+            let n = 40;
+            let mut u = |a: f64, b: f64| a + (b - a) * rng.uniform();
+            let c = DVec3::new(u(0.0, 6.0), u(0.0, 7.0), u(0.0, 8.0));
+            let mut centre: Vec<DVec3> = (0..n)
+                .map(|_| c + DVec3::new(u(-2.0, 2.0), u(-2.0, 2.0), u(-2.0, 2.0)))
+                .collect();
+            let i = trial % n;
+            centre[i] = c;
+            // One grain exactly at the reach along x, seen at its own image.
+            centre[(i + 1) % n] = c + DVec3::new(reach, 0.0, 0.0);
+            let near: Vec<u32> = (0..1 + trial % 37)
+                .map(|k| {
+                    let j = (k * 7 + trial) % n;
+                    let code = if k % 3 == 0 {
+                        OWN_IMAGE
+                    } else {
+                        (k * 5 + trial) % 27
+                    };
+                    entry(j, code)
+                })
+                .collect();
+            let scalar: Vec<u32> = near
+                .iter()
+                .copied()
+                .filter(|&e| {
+                    let (j, code) = split(e);
+                    j != i && within_reach(&centre, j, shift[code], c, reach)
+                })
+                .collect();
+            let mut wide = near.clone();
+            // SAFETY: the processor has AVX2; entries name grains of `centre`, codes < 27.
+            let kept = unsafe { keep_within_reach(&mut wide, &centre, &shift, c, reach, i) };
+            assert_eq!(&wide[..kept], &scalar[..], "trial {trial}");
+            kept_any += kept;
+        }
+        assert!(kept_any > 1000);
     }
 
     /// The eight-wide search takes off the same entries as the scalar one and leaves every
