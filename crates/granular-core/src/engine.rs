@@ -2294,7 +2294,7 @@ fn leave_face(x: f64, v: f64, lo: f64, hi: f64) -> (f64, bool) {
     (if leaves { dt } else { f64::INFINITY }, upper)
 }
 
-/// [`leave_face`] under gravity, accelerating at −accel < 0: None for never.
+/// [`leave_face`] under gravity, with acceleration −accel (accel > 0): None for never.
 #[inline]
 fn leave_slab(x: f64, v: f64, accel: f64, lo: f64, hi: f64) -> Option<(f64, bool)> {
     // Upwards through hi happens only while still rising.

@@ -34,8 +34,8 @@ const _: () = assert!(std::mem::size_of::<DVec3>() == 24);
 
 /// The pair test of a grain (at p with velocity v and radius r, now) against every entry (a
 /// grain and the image it is seen at, as on a neighbour list), four at a time, keeping the
-/// earliest contact in `best`. Without `SHIFTED` every entry is seen at
-/// its own position and `shift` is not read.
+/// earliest contact in `best`. Without `SHIFTED` every entry is seen at its own position and
+/// `shift` is not read.
 ///
 /// # Safety
 /// The processor must support AVX2 ([`available`]), and every entry must name a grain of
