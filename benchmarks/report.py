@@ -482,7 +482,7 @@ def replicas(tier: Tier) -> dict:
     one after another (``sim.run``), then all at once (``gr.run_replicas``). The speed-up is
     the one-after-another time over the all-at-once time; other work only slows a run, so the
     fastest of each side judges, and the median of the rounds' ratios shows the noise."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    cores = usable_cpus()
     record = {"scene": "B1", "variant": "φ=0.30", "n": REFERENCE_N, "replicas": cores,
               "events": tier.replica_events, "sequential_seconds": [], "parallel_seconds": []}
     if cores < 2:
@@ -539,6 +539,11 @@ def machine_scaling(sim: gr.Simulation, cores: int, tier: Tier) -> dict:
 
 # ----------------------------------------------------------------------------------- machine
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def machine() -> dict:
     model = "unknown"
     try:
@@ -560,7 +565,7 @@ def machine() -> dict:
     return {
         "cpu": model,
         "logical_cpus": os.cpu_count(),
-        "usable_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "usable_cpus": usable_cpus(),
         "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
         "python": platform.python_version(),
         "system": platform.platform(),

@@ -147,9 +147,15 @@ impl NeighbourLists {
     #[inline]
     fn take_off(row: &mut [u32], len: &mut u32, i: usize) {
         if let Some(m) = row.iter().position(|&x| (x & PLACE_MASK) as usize == i) {
-            row[m] = row[row.len() - 1];
-            *len -= 1;
+            Self::remove_at(row, len, m);
         }
+    }
+
+    /// Takes entry m off a row of `len` entries, the last entry taking its slot.
+    #[inline(always)]
+    fn remove_at(row: &mut [u32], len: &mut u32, m: usize) {
+        row[m] = row[row.len() - 1];
+        *len -= 1;
     }
 
     /// [`detach`](Self::detach), finding i in each neighbour's row eight entries at a time
@@ -193,8 +199,7 @@ impl NeighbourLists {
             }
             if found != 0 {
                 let m = found.trailing_zeros() as usize;
-                entries[start + m] = entries[start + n - 1];
-                len[j] -= 1;
+                Self::remove_at(&mut entries[start..start + n], &mut len[j], m);
             }
         }
         len[i] = 0;
@@ -449,7 +454,7 @@ mod tests {
     }
 
     /// The four-wide filter keeps the entries the scalar test keeps, in their order, on random
-    /// crowds at every image, some grains exactly at the reach, the grain itself among them.
+    /// crowds at every image, one grain at the reach, the grain itself among them.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_wide_filter_keeps_what_the_scalar_test_keeps() {
@@ -470,7 +475,7 @@ mod tests {
                 .collect();
             let i = trial % n;
             centre[i] = c;
-            // One grain exactly at the reach along x, seen at its own image.
+            // One grain at the reach along x, to round-off, where the comparison decides.
             centre[(i + 1) % n] = c + DVec3::new(reach, 0.0, 0.0);
             let near: Vec<u32> = (0..1 + trial % 37)
                 .map(|k| {

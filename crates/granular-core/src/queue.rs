@@ -147,7 +147,7 @@ impl EventQueue {
     }
 
     /// The grains whose events most likely come next after the earliest, in their order, for
-    /// prefetching: the current heap's next `K` after its root (all within its first K levels),
+    /// prefetching: the current heap's next `K` after its root (all within K levels below it),
     /// made up from the next bucket's list, in list order, where the heap has fewer.
     #[inline]
     pub fn upcoming<const K: usize>(&self) -> [Option<usize>; K] {
