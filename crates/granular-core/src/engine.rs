@@ -56,8 +56,6 @@ pub enum Kind {
         axis: u8,
         upper: bool,
     },
-    /// Leaving the skin around the centre of the grain's neighbour list.
-    Rebuild,
 }
 
 /// A grain's next event as the engine reads it; it is stored packed in 16 bytes.
@@ -73,7 +71,6 @@ const NO_EVENT: Event = Event {
 };
 
 /// Values of `PackedEvent::partner` that name a kind other than a pair, above every place.
-const REBUILD: u32 = u32::MAX - 6;
 const CROSS: u32 = u32::MAX - 5;
 const WALL: u32 = u32::MAX - 4;
 const PLATE: u32 = u32::MAX - 3;
@@ -82,7 +79,7 @@ const CYLINDER: u32 = u32::MAX - 1;
 const NOTHING: u32 = u32::MAX;
 
 /// Places are below every kind's tag.
-const _: () = assert!(crate::scene::MAX_GRAINS <= REBUILD as usize);
+const _: () = assert!(crate::scene::MAX_GRAINS <= CROSS as usize);
 
 /// An [`Event`] in 16 bytes instead of 24, as one is stored for every grain: `partner` holds
 /// the partner's place in a pair event and a tag above every place otherwise; `word` holds the
@@ -109,7 +106,6 @@ impl From<Event> for PackedEvent {
             Kind::Plate => (PLATE, 0),
             Kind::Lid => (LID, 0),
             Kind::Cylinder => (CYLINDER, 0),
-            Kind::Rebuild => (REBUILD, 0),
             Kind::Nothing => (NOTHING, 0),
         };
         PackedEvent {
@@ -125,11 +121,10 @@ impl PackedEvent {
     fn kind(&self) -> Kind {
         let (axis, upper) = ((self.word >> 1) as u8, self.word & 1 == 1);
         match self.partner {
-            partner if partner < REBUILD => Kind::Pair {
+            partner if partner < CROSS => Kind::Pair {
                 partner,
                 partner_counter: self.word,
             },
-            REBUILD => Kind::Rebuild,
             CROSS => Kind::Cross { axis, upper },
             WALL => Kind::Wall { axis, upper },
             PLATE => Kind::Plate,
@@ -737,7 +732,7 @@ impl Simulation {
         gather(&mut g.level, &old_of_new);
         gather(&mut self.events, &old_of_new);
         for e in &mut self.events {
-            if e.partner < REBUILD {
+            if e.partner < CROSS {
                 e.partner = new_of_old[e.partner as usize];
             }
         }
@@ -1166,6 +1161,8 @@ struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     image_shift: [DVec3; 32],
     /// Entries gathered by a cell walk: for the four-wide pair tests, or for a list rebuild.
     candidates: Vec<u32>,
+    /// A list's row before a rebuild changes it.
+    old_row: Vec<u32>,
     /// Whether a grain's 27 cells hold enough grains for the branch-free gathering
     /// ([`Grid::gather_around`](crate::cells::Grid::gather_around)) to pay: it reads three
     /// grains a cell whether they are there or not, and in a dilute gas, whose cells are
@@ -1188,6 +1185,7 @@ impl<'a, const GRAVITY: bool, const ROUGH: bool> Engine<'a, GRAVITY, ROUGH> {
             four_wide,
             image_shift,
             candidates: Vec::new(),
+            old_row: Vec::new(),
             crowded,
         }
     }
@@ -1248,6 +1246,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut done = 0u64;
         let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
         let prefetching = self.sim.outgrows_core_cache();
+        let listed = self.sim.lists.is_some();
         loop {
             if self.sim.counters.events >= self.sim.next_sort {
                 self.sim.sort_in_memory();
@@ -1306,6 +1305,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             if prefetching {
                 self.prefetch_upcoming();
             }
+            // On lists a grain's stored event is its next change of velocity, and its queue
+            // entry comes earlier where it leaves its skin first.
+            if listed && t < self.sim.events[i].time {
+                self.rebuild(i);
+                continue;
+            }
             match self.sim.events[i].kind() {
                 Kind::Pair {
                     partner,
@@ -1322,7 +1327,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     }
                 }
                 Kind::Cross { axis, upper } => self.cross(i, axis as usize, upper),
-                Kind::Rebuild => self.rebuild(i),
                 Kind::Plate => self.hit_plate(i),
                 Kind::Lid if self.sim.lid_shakes => self.hit_shaking_lid(i),
                 Kind::Lid => self.hit_flat_wall(i, 2, true),
@@ -1765,22 +1769,27 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         self.sim.queue.schedule(i, best.time);
     }
 
-    /// [`predict`](Self::predict) with neighbour lists: the skin and the listed grains.
+    /// [`predict`](Self::predict) with neighbour lists: the listed grains, and the skin.
+    ///
+    /// The grain's stored event is its earliest contact on the list however far ahead, not
+    /// only one before it leaves its skin; its queue entry is the earlier of the two. Leaving
+    /// the skin changes no velocity, so a rebuild keeps that contact and tests only the
+    /// neighbours it brings in ([`rebuild`](Self::rebuild)).
     fn predict_listed(&mut self, i: usize) {
         self.advance_grain(i);
-        let sim = &*self.sim;
-        let lists = sim.lists.as_ref().expect("predicting from lists");
-        let Flight {
-            position: p,
-            velocity: v,
-            radius: r,
-            ..
-        } = sim.grains.flight[i];
-        let mut best = Event {
-            time: sim.now + leave_skin(p - lists.centre[i], v, lists.skin),
-            kind: Kind::Rebuild,
-        };
-        let partners = Partners::<GRAVITY>::of(sim);
+        let lists = self.sim.lists.as_ref().expect("predicting from lists");
+        let f = self.sim.grains.flight[i];
+        let mut best = NO_EVENT;
+        self.earliest_contact(lists.of(i), &f, &mut best);
+        self.schedule_listed(i, best);
+    }
+
+    /// Grain i's earliest contact with the listed `entries`, kept in `best` where it comes
+    /// before `best` (f: the grain's flight record, brought to now).
+    #[inline(always)]
+    fn earliest_contact(&self, entries: &[u32], f: &Flight, best: &mut Event) {
+        let partners = Partners::<GRAVITY>::of(self.sim);
+        let (p, v, r) = (f.position, f.velocity, f.radius);
         if self.four_wide {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2, and every listed entry names a grain of this
@@ -1789,28 +1798,44 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 pairs_avx2::pair_tests::<GRAVITY, true>(
                     &partners,
                     &self.image_shift,
-                    lists.of(i),
+                    entries,
                     p,
                     v,
                     r,
-                    &mut best,
+                    best,
                 );
             }
         } else {
-            for &entry in lists.of(i) {
+            for &entry in entries {
                 let (j, code) = split(entry);
                 // Adding the zero shift of the own image costs less than choosing not to.
                 let image = Image::Shifted(self.image_shift[code & 31]);
-                partners.pair_test(p, v, r, j, image, &mut best);
+                partners.pair_test(p, v, r, j, image, best);
             }
         }
-        self.sim.events[i] = best.into();
-        self.sim.queue.schedule(i, best.time);
+    }
+
+    /// Stores `contact` as grain i's event and queues i at it, or where it leaves its skin
+    /// first, then.
+    #[inline(always)]
+    fn schedule_listed(&mut self, i: usize, contact: Event) {
+        let sim = &mut *self.sim;
+        let lists = sim.lists.as_ref().expect("predicting from lists");
+        let f = &sim.grains.flight[i];
+        let leave = sim.now + leave_skin(f.position - lists.centre[i], f.velocity, lists.skin);
+        sim.events[i] = contact.into();
+        sim.queue.schedule(i, leave.min(contact.time));
     }
 
     /// Grain i has left its skin: its list is built again around where it is now (wrapped into
     /// the box), from the cells around its new centre, and each grain it joins or leaves has
     /// it added to or taken off its own list.
+    ///
+    /// Its stored contact stands against every neighbour that stays listed: nothing has
+    /// changed for those that kept their velocities, and one that has changed velocity since
+    /// tested this grain itself, keeping their contact if it came before this grain's event.
+    /// So only the neighbours brought in are tested. A stored contact that has gone stale stays
+    /// until its time, when the grain is predicted again in full.
     fn rebuild(&mut self, i: usize) {
         self.advance_grain(i);
         let sim = &mut *self.sim;
@@ -1826,15 +1851,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
         let p = f.position;
         let lists = sim.lists.as_mut().expect("rebuilding a list");
-        if self.four_wide {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the processor has AVX2.
-            unsafe {
-                lists.detach_avx2(i)
-            };
-        } else {
-            lists.detach(i);
-        }
         lists.centre[i] = p;
         let grid = &mut sim.levels.grids[0];
         let cell = grid.locate(p);
@@ -1845,6 +1861,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let (centre, reach) = (lists.centre.as_slice(), lists.reach);
         let k = grid.coords(cell);
         let near = &mut self.candidates;
+        let joined;
         if self.four_wide {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2, and every gathered entry names a grain of this
@@ -1859,8 +1876,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     reach,
                     i,
                 );
-                lists.join(i, &near[..kept]);
+                joined = lists.replace_avx2(i, &mut near[..kept], &mut self.old_row);
             }
+            #[cfg(not(target_arch = "x86_64"))]
+            unreachable!("four-wide tests run only on x86-64");
         } else {
             // Written out as in `predict`: one walk shared through a closure taking the image
             // cost 7–11% more instructions per event.
@@ -1877,9 +1896,26 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     }
                 });
             }
-            lists.join(i, near);
+            joined = lists.replace(i, near, &mut self.old_row);
         }
-        self.predict_listed(i);
+        let sim = &*self.sim;
+        let f = sim.grains.flight[i];
+        let mut best = sim.events[i].event();
+        let stale = match best.kind {
+            Kind::Pair {
+                partner,
+                partner_counter,
+            } => sim.grains.counter[partner as usize] != partner_counter,
+            _ => false,
+        };
+        if stale {
+            best = NO_EVENT;
+            let lists = sim.lists.as_ref().expect("rebuilding a list");
+            self.earliest_contact(lists.of(i), &f, &mut best);
+        } else {
+            self.earliest_contact(&self.candidates[..joined], &f, &mut best);
+        }
+        self.schedule_listed(i, best);
     }
 
     fn cross(&mut self, i: usize, a: usize, upper: bool) {
@@ -2479,6 +2515,67 @@ mod tests {
         for kind in kinds {
             let event = Event { time: 2.5, kind };
             assert_eq!(PackedEvent::from(event).event(), event);
+        }
+    }
+
+    /// Every pair that would touch, if nothing changed, is due to be looked at again by then:
+    /// its contact comes no earlier than the next event of one of its grains, found by
+    /// testing all pairs at stops along a dense run. On neighbour lists a rebuild looks at
+    /// no pair it already listed, so a listed pair's contact must come no earlier than one of
+    /// its grains' stored events (their next change of velocity, or a prediction made afresh),
+    /// and any other pair's no earlier than one of them leaving its skin.
+    #[test]
+    fn no_pair_touches_before_one_of_its_grains_is_due() {
+        for skin in [0.0, 0.1, 0.25] {
+            let mut scene = crate::presets::elastic_gas(500, 0.45, 2).unwrap();
+            scene.numerics.neighbour_skin = Some(skin);
+            let mut sim = Simulation::new(scene).unwrap();
+            let (n, size) = (sim.n(), sim.size);
+            let (mut checked, mut rebuilt_since) = (0, 0);
+            for _ in 0..40 {
+                let before = sim.counters.list_rebuilds;
+                sim.advance(f64::INFINITY, 1_000).unwrap();
+                rebuilt_since += sim.counters.list_rebuilds - before;
+                let now = sim.now;
+                let state: Vec<(DVec3, DVec3)> = (0..n)
+                    .map(|i| {
+                        let f = &sim.grains.flight[i];
+                        (f.position + f.velocity * (now - f.t), f.velocity)
+                    })
+                    .collect();
+                for i in 0..n {
+                    for j in i + 1..n {
+                        let dr = state[i].0 - state[j].0;
+                        let dr = DVec3::from_array(std::array::from_fn(|a| {
+                            nearest_image(dr[a], size[a])
+                        }));
+                        let dv = state[i].1 - state[j].1;
+                        let (b, c) = (dr.dot(dv), dr.length_squared() - 1.0);
+                        let disc = b * b - dv.length_squared() * c;
+                        if b >= 0.0 || disc < 0.0 {
+                            continue;
+                        }
+                        let contact = now + c.max(0.0) / (-b + disc.sqrt());
+                        let listed = sim.lists.as_ref().is_none_or(|l| {
+                            l.of(i).iter().any(|&e| crate::neighbours::split(e).0 == j)
+                        });
+                        let due = |k: usize| match listed {
+                            true => sim.events[k].time,
+                            false => sim.queue.time(k),
+                        };
+                        let first = due(i).min(due(j));
+                        assert!(
+                            contact >= first - 1e-9 * first.abs().max(1.0),
+                            "skin {skin}: grains {i} and {j} (listed: {listed}) touch at {contact}, both due later ({} and {})",
+                            due(i),
+                            due(j)
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+            assert!(checked > 10_000, "{checked} pairs on course to touch");
+            assert_eq!(rebuilt_since > 0, skin > 0.0);
         }
     }
 

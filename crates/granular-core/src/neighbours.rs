@@ -4,7 +4,9 @@
 //! moved `skin` from that centre, no grain outside its list can touch it: two grains each
 //! within `skin` of their centres are at least |c_i − c_j| − 2·skin apart. Leaving the skin is
 //! an event of its own, at which the list is built again from the cells (which file grains by
-//! centre and are at least one list reach wide).
+//! centre and are at least one list reach wide). Only the rows of the neighbours that join or
+//! leave the list change, and only those that join need a pair test: leaving the skin changes
+//! no velocity, so the contact the grain already has stands against the rest.
 //!
 //! Used for periodic boxes of at least three cells along every axis. Each entry carries the
 //! periodic image its neighbour is seen at, fixed when the entry is made: a grain is wrapped
@@ -130,25 +132,109 @@ impl NeighbourLists {
         }
     }
 
-    /// Takes i off the list of each of its neighbours (the last entry of a row takes the
-    /// slot it leaves), and empties its own.
-    pub fn detach(&mut self, i: usize) {
-        let capacity = self.capacity;
-        let (len, entries) = (self.len.as_mut_slice(), self.entries.as_mut_slice());
-        for k in i * capacity..i * capacity + len[i] as usize {
-            let (j, _) = split(entries[k]);
-            let start = j * capacity;
-            Self::take_off(&mut entries[start..start + len[j] as usize], &mut len[j], i);
+    /// Makes `near` grain i's row, where i now stands at a new centre. An entry that leaves
+    /// the row takes i off that neighbour's row (the row's last entry taking its slot), an
+    /// entry that joins it lists i on that neighbour's row at the opposite image, and an entry
+    /// on both stays as it is: a grain that has moved a skin keeps most of its neighbours, and
+    /// their rows need not be read. On return `near` starts with the entries that joined, and
+    /// their count is returned; `old` is room for the row as it was.
+    pub fn replace(&mut self, i: usize, near: &mut [u32], old: &mut Vec<u32>) -> usize {
+        old.clear();
+        old.extend_from_slice(self.of(i));
+        self.write_row(i, near);
+        for &e in old.iter() {
+            if !near.contains(&e) {
+                let j = (e & PLACE_MASK) as usize;
+                let (start, n) = (j * self.capacity, self.len[j] as usize);
+                let row = &mut self.entries[start..start + n];
+                if let Some(m) = row.iter().position(|&x| x & PLACE_MASK == i as u32) {
+                    Self::remove_at(row, &mut self.len[j], m);
+                }
+            }
         }
-        len[i] = 0;
+        let mut joined = 0;
+        for k in 0..near.len() {
+            let e = near[k];
+            if !old.contains(&e) {
+                let (j, code) = split(e);
+                self.push(j, i, 26 - code);
+                near[joined] = e;
+                joined += 1;
+            }
+        }
+        joined
     }
 
-    /// Takes grain i off a row of `len` entries, the last entry taking its slot.
+    /// Makes `row` grain i's row, widening every row if it does not fit.
     #[inline]
-    fn take_off(row: &mut [u32], len: &mut u32, i: usize) {
-        if let Some(m) = row.iter().position(|&x| (x & PLACE_MASK) as usize == i) {
-            Self::remove_at(row, len, m);
+    fn write_row(&mut self, i: usize, row: &[u32]) {
+        while row.len() > self.capacity {
+            self.widen();
         }
+        let start = i * self.capacity;
+        self.entries[start..start + row.len()].copy_from_slice(row);
+        self.len[i] = row.len() as u32;
+    }
+
+    /// [`replace`](Self::replace), with the old and new rows held in registers (up to 16
+    /// entries each, beyond that [`replace`](Self::replace) itself) and every search without a
+    /// branch on where it ends: the exits are as good as random, and a branch on them is
+    /// mispredicted about once a search.
+    ///
+    /// # Safety
+    /// The processor must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn replace_avx2(&mut self, i: usize, near: &mut [u32], old: &mut Vec<u32>) -> usize {
+        use std::arch::x86_64::*;
+        if near.len() > 16 || self.len[i] > 16 {
+            return self.replace(i, near, old);
+        }
+        old.clear();
+        old.extend_from_slice(self.of(i));
+        self.write_row(i, near);
+        // Up to 16 entries in two vectors, the lanes past the end holding u32::MAX, which is
+        // no entry (image codes stop at 26).
+        let lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+        let held = |row: &[u32]| {
+            let half = |from: usize| {
+                let room = row.len().saturating_sub(from) as i32;
+                let inside = _mm256_cmpgt_epi32(_mm256_set1_epi32(room), lane);
+                // SAFETY: the mask loads only lanes below the row's end.
+                let x =
+                    unsafe { _mm256_maskload_epi32(row.as_ptr().add(from) as *const i32, inside) };
+                _mm256_blendv_epi8(_mm256_set1_epi32(-1), x, inside)
+            };
+            (half(0), half(8))
+        };
+        let held_in = |e: u32, (a, b): (__m256i, __m256i)| {
+            let x = _mm256_set1_epi32(e as i32);
+            let hit = _mm256_or_si256(_mm256_cmpeq_epi32(x, a), _mm256_cmpeq_epi32(x, b));
+            _mm256_testz_si256(hit, hit) == 0
+        };
+        let (new_row, old_row) = (held(near), held(old));
+        for &e in old.iter() {
+            if !held_in(e, new_row) {
+                let j = (e & PLACE_MASK) as usize;
+                let (start, n) = (j * self.capacity, self.len[j] as usize);
+                let row = &mut self.entries[start..start + n];
+                // SAFETY: the processor supports AVX2.
+                if let Some(m) = unsafe { position_avx2(row, i as u32, PLACE_MASK) } {
+                    Self::remove_at(row, &mut self.len[j], m);
+                }
+            }
+        }
+        let mut joined = 0;
+        for k in 0..near.len() {
+            let e = near[k];
+            if !held_in(e, old_row) {
+                let (j, code) = split(e);
+                self.push(j, i, 26 - code);
+                near[joined] = e;
+                joined += 1;
+            }
+        }
+        joined
     }
 
     /// Takes entry m off a row of `len` entries, the last entry taking its slot.
@@ -156,53 +242,6 @@ impl NeighbourLists {
     fn remove_at(row: &mut [u32], len: &mut u32, m: usize) {
         row[m] = row[row.len() - 1];
         *len -= 1;
-    }
-
-    /// [`detach`](Self::detach), finding i in each neighbour's row eight entries at a time
-    /// and without a branch on where: the search's exit is as good as random, and a branch on
-    /// it is mispredicted about once a row.
-    ///
-    /// # Safety
-    /// The processor must support AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    pub unsafe fn detach_avx2(&mut self, i: usize) {
-        use std::arch::x86_64::*;
-        let capacity = self.capacity;
-        let (len, entries) = (self.len.as_mut_slice(), self.entries.as_mut_slice());
-        let (place_mask, own) = (
-            _mm256_set1_epi32(PLACE_MASK as i32),
-            _mm256_set1_epi32(i as i32),
-        );
-        let lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
-        for k in i * capacity..i * capacity + len[i] as usize {
-            let (j, _) = split(entries[k]);
-            let (start, n) = (j * capacity, len[j] as usize);
-            if n > 64 {
-                // A row widened past one mask's bits, far beyond what a fluid needs.
-                Self::take_off(&mut entries[start..start + n], &mut len[j], i);
-                continue;
-            }
-            let row = entries[start..start + n].as_ptr() as *const i32;
-            // Bit m of `found` is set where entry m names i (only the row's n entries are read).
-            let mut found = 0u64;
-            for chunk in 0..n.div_ceil(8) {
-                let room = _mm256_set1_epi32((n - 8 * chunk) as i32);
-                let inside = _mm256_cmpgt_epi32(room, lane);
-                // SAFETY: the mask loads only lanes below n − 8·chunk, within the row.
-                let x = unsafe { _mm256_maskload_epi32(row.add(8 * chunk), inside) };
-                let hit = _mm256_and_si256(
-                    _mm256_cmpeq_epi32(_mm256_and_si256(x, place_mask), own),
-                    inside,
-                );
-                found |= (_mm256_movemask_ps(_mm256_castsi256_ps(hit)) as u64) << (8 * chunk);
-            }
-            if found != 0 {
-                let m = found.trailing_zeros() as usize;
-                Self::remove_at(&mut entries[start..start + n], &mut len[j], m);
-            }
-        }
-        len[i] = 0;
     }
 
     /// A quarter again as much room in every row (at least four entries more): a row fills
@@ -316,6 +355,38 @@ pub fn leave_skin(from: DVec3, v: DVec3, skin: f64) -> f64 {
     } else {
         -c / (disc + b)
     }
+}
+
+/// Where the first entry x of `row` is whose bits under `mask` equal `value`, eight entries at
+/// a time; rows longer than 64 entries, far beyond what a fluid needs, are searched one entry
+/// at a time.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn position_avx2(row: &[u32], value: u32, mask: u32) -> Option<usize> {
+    use std::arch::x86_64::*;
+    let n = row.len();
+    if n > 64 {
+        return row.iter().position(|&y| y & mask == value);
+    }
+    let (mask, value) = (
+        _mm256_set1_epi32(mask as i32),
+        _mm256_set1_epi32(value as i32),
+    );
+    let lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+    // Bit m of `found` is set where entry m matches (only the row's n entries are read).
+    let mut found = 0u64;
+    for chunk in 0..n.div_ceil(8) {
+        let inside = _mm256_cmpgt_epi32(_mm256_set1_epi32((n - 8 * chunk) as i32), lane);
+        // SAFETY: the mask loads only lanes below n − 8·chunk, within the row.
+        let x = unsafe { _mm256_maskload_epi32(row.as_ptr().add(8 * chunk) as *const i32, inside) };
+        let hit = _mm256_and_si256(_mm256_cmpeq_epi32(_mm256_and_si256(x, mask), value), inside);
+        found |= (_mm256_movemask_ps(_mm256_castsi256_ps(hit)) as u32 as u64) << (8 * chunk);
+    }
+    (found != 0).then(|| found.trailing_zeros() as usize)
 }
 
 /// Whether the centre of the grain at place j, seen at the image `shift`, lies within `reach`
@@ -505,20 +576,11 @@ mod tests {
         assert!(kept_any > 1000);
     }
 
-    /// The eight-wide search takes off the same entries as the scalar one and leaves every
-    /// row in the same order, on random symmetric lists whose rows run from empty to past the
-    /// 64 entries the wide search covers.
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn the_wide_detach_leaves_the_rows_the_scalar_one_leaves() {
-        if !is_x86_feature_detected!("avx2") {
-            return;
-        }
-        let mut rng = crate::rng::Rng::new(5);
-        let n = 200;
+    /// Random symmetric lists of n grains whose rows run from empty to past the 64 entries a
+    /// wide search covers (grains 0..4 list nearly everyone).
+    fn random_lists(rng: &mut crate::rng::Rng, n: usize) -> NeighbourLists {
         let mut lists = NeighbourLists::new(0.1, 1.2, vec![DVec3::ZERO; n], 4);
         for i in 0..n {
-            // Grains 0..4 list nearly everyone, so their rows pass 64 entries.
             let share = if i < 4 { 0.9 } else { 0.04 };
             for j in i + 1..n {
                 if rng.uniform() < share {
@@ -530,15 +592,84 @@ mod tests {
         }
         assert!(lists.of(0).len() > 64);
         assert_eq!(lists.check(n), Ok(()));
-        let mut wide = lists.clone();
-        for _ in 0..120 {
+        lists
+    }
+
+    /// A new row for grain i: some of its old entries (a tenth of them at another image), and
+    /// a few new neighbours.
+    fn new_row(rng: &mut crate::rng::Rng, lists: &NeighbourLists, i: usize, n: usize) -> Vec<u32> {
+        let share = rng.uniform();
+        let mut row = Vec::new();
+        for &e in lists.of(i) {
+            if rng.uniform() < share {
+                row.push(match rng.uniform() < 0.1 {
+                    true => entry(split(e).0, (rng.next_u64() % 27) as usize),
+                    false => e,
+                });
+            }
+        }
+        for _ in 0..rng.next_u64() % 5 {
+            let j = (rng.next_u64() % n as u64) as usize;
+            if j != i && row.iter().all(|&e| split(e).0 != j) {
+                row.push(entry(j, (rng.next_u64() % 27) as usize));
+            }
+        }
+        row
+    }
+
+    /// Replacing a row keeps the lists symmetric, leaves the new row as given, and returns
+    /// exactly the entries that were not on the old row.
+    #[test]
+    fn a_replaced_row_is_the_new_row_and_every_neighbour_agrees() {
+        let mut rng = crate::rng::Rng::new(4);
+        let n = 120;
+        let mut lists = random_lists(&mut rng, n);
+        let mut old = Vec::new();
+        for _ in 0..200 {
             let i = (rng.next_u64() % n as u64) as usize;
-            lists.detach(i);
+            let before = lists.of(i).to_vec();
+            let row = new_row(&mut rng, &lists, i, n);
+            let mut near = row.clone();
+            let joined = lists.replace(i, &mut near, &mut old);
+            assert_eq!(lists.of(i), row.as_slice());
+            let expected: Vec<u32> = row
+                .iter()
+                .copied()
+                .filter(|e| !before.contains(e))
+                .collect();
+            assert_eq!(&near[..joined], expected.as_slice());
+            assert_eq!(lists.check(n), Ok(()));
+        }
+    }
+
+    /// The wide replacement leaves every row as the scalar one does, entry for entry and in
+    /// the same order, for old and new rows of every length up to past 16 entries, where it
+    /// hands over to the scalar one, and neighbours' rows past 64.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_wide_replacement_leaves_the_rows_the_scalar_one_leaves() {
+        if !is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut rng = crate::rng::Rng::new(5);
+        let n = 200;
+        let mut lists = random_lists(&mut rng, n);
+        let mut wide = lists.clone();
+        let (mut old, mut lengths) = (Vec::new(), [false; 19]);
+        for _ in 0..600 {
+            let i = (rng.next_u64() % n as u64) as usize;
+            let row = new_row(&mut rng, &lists, i, n);
+            lengths[row.len().min(18)] = true;
+            let (mut a, mut b) = (row.clone(), row);
+            let joined = lists.replace(i, &mut a, &mut old);
             // SAFETY: the processor has AVX2.
-            unsafe { wide.detach_avx2(i) };
+            let wide_joined = unsafe { wide.replace_avx2(i, &mut b, &mut old) };
+            assert_eq!(wide_joined, joined);
+            assert_eq!(a[..joined], b[..joined]);
             assert_eq!(wide.len, lists.len);
             assert_eq!(wide.entries, lists.entries);
         }
+        assert!(lengths.iter().all(|&seen| seen), "row lengths {lengths:?}");
     }
 
     #[test]
@@ -555,7 +686,7 @@ mod tests {
         assert_eq!(lists.check(10), Ok(()));
         assert_eq!(shift[right], DVec3::new(10.0, 0.0, 0.0));
         assert_eq!(shift[own], DVec3::ZERO);
-        lists.detach(3);
+        lists.replace(3, &mut [], &mut Vec::new());
         let mut row: Vec<usize> = lists.of(0).iter().map(|&e| split(e).0).collect();
         row.sort_unstable();
         assert_eq!(row, [1, 2, 4, 5, 6, 7, 8, 9]);
@@ -573,7 +704,7 @@ mod tests {
             [(2, own), (7, right)]
         );
         assert_eq!(lists.of(2).len(), 8);
-        lists.detach(2);
+        lists.replace(2, &mut [], &mut Vec::new());
         assert!(lists.of(2).is_empty());
         assert_eq!(
             lists.of(0).iter().map(|&e| split(e)).collect::<Vec<_>>(),

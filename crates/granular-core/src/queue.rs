@@ -255,8 +255,15 @@ impl EventQueue {
     }
 
     /// Why this queue, as read back from a file, does not hold the grains with event times
-    /// `times` and ids `ids` (by storage place), if it does not.
-    pub(crate) fn check(&self, times: &[f64], ids: &[u32]) -> Result<(), String> {
+    /// `times` and ids `ids` (by storage place), if it does not. With `earlier_allowed` a
+    /// grain may be queued before its event time (on neighbour lists, where it leaves its
+    /// skin first).
+    pub(crate) fn check(
+        &self,
+        times: &[f64],
+        ids: &[u32],
+        earlier_allowed: bool,
+    ) -> Result<(), String> {
         let n = times.len();
         if self.time.len() != n || self.id.len() != n {
             return Err(format!(
@@ -265,7 +272,9 @@ impl EventQueue {
             ));
         }
         for i in 0..n {
-            if self.time[i].to_bits() != times[i].to_bits() || self.id[i] != ids[i] {
+            let fits = self.time[i].to_bits() == times[i].to_bits()
+                || (earlier_allowed && self.time[i] < times[i]);
+            if !fits || self.id[i] != ids[i] {
                 return Err(format!(
                     "queue entry {i} does not match the events of the grains"
                 ));

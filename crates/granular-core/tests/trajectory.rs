@@ -56,8 +56,12 @@ fn vibrated_layer_trajectory_is_unchanged() {
 }
 
 /// A dense gas runs on neighbour lists (the default at φ ≥ 1/3): their rebuilds, rows and
-/// searches must leave its run alone too. Fingerprinted on the code from before the rows were
-/// given less room and searched eight entries at a time, which both leave it as it was.
+/// searches must leave its run alone too. Fingerprinted when a list rebuild began keeping the
+/// grain's stored contact instead of predicting it again from the rebuilt list: the contact
+/// times it keeps were computed from the grain's stored position before the rebuild brought
+/// it up to date, so they differ from the old ones in the last bits (the same collisions at
+/// the same times to round-off: `lists_and_cells_find_the_same_first_collisions`; no contact
+/// missed: the engine's `no_pair_touches_before_one_of_its_grains_is_due`).
 #[test]
 fn dense_gas_on_neighbour_lists_trajectory_is_unchanged() {
     let hash = fingerprint(elastic_gas(2000, 0.45, 1).unwrap(), 300_000);
@@ -116,6 +120,6 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
 
 const GAS: u64 = 0x365cc19300a90485;
 const LAYER: u64 = 0xa99c90aa1eece9ca;
-const DENSE_GAS: u64 = 0xd8651d5d43d63e60;
+const DENSE_GAS: u64 = 0x6b2ef5b87ca6abc7;
 const LARGE_GAS: u64 = 0x82e6a6961e75461c;
 const LARGE_HEATED_GAS: u64 = 0x7029edf95d544d15;

@@ -36,7 +36,7 @@ const MAGIC: [u8; 8] = *b"GRANCKPT";
 
 /// Version of the layout and of the serialised state; a file of another version is refused.
 /// It changes whenever a stored type does.
-const FORMAT_VERSION: u32 = 5;
+const FORMAT_VERSION: u32 = 6;
 
 const HEADER: usize = 44;
 
@@ -158,7 +158,6 @@ impl Simulation {
                     Kind::Wall { axis, .. } => axis < 2,
                     Kind::Cylinder => self.cylinder.is_some(),
                     Kind::Cross { axis, .. } => axis < 3 && self.lists.is_none(),
-                    Kind::Rebuild => self.lists.is_some(),
                 };
             if !fits || e.time.is_nan() {
                 return Err(format!("grain {i}'s next event does not fit the scene"));
@@ -171,7 +170,8 @@ impl Simulation {
             return Err("grain ids and storage places do not match".into());
         }
         let times: Vec<f64> = self.events.iter().map(|e| e.time).collect();
-        self.queue.check(&times, &self.id_of)?;
+        self.queue
+            .check(&times, &self.id_of, self.lists.is_some())?;
         let mut kicked = vec![false; n];
         for &i in &self.kick_order.order {
             if i as usize >= n || std::mem::replace(&mut kicked[i as usize], true) {
