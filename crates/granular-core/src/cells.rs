@@ -1,6 +1,7 @@
 //! The cell list: a regular grid of cells at least one largest diameter wide, so that any two
 //! grains in contact sit in the same or adjacent cells. Grains are kept in intrusive doubly
-//! linked lists (O(1) moves on a cell crossing).
+//! linked lists (O(1) moves on a cell crossing), or, under neighbour lists, in a row of slots
+//! per cell ([`Grid::file_in_slots`]).
 
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -63,15 +64,22 @@ impl Axis {
     }
 }
 
-/// Geometry of the grid, and which grains each cell holds.
+/// Geometry of the grid, and which grains each cell holds: in linked lists (`head`, `next`,
+/// `prev`), or in rows of `room` slots (`count`, `slots`; `room` is 0 while linked).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Grid {
     pub axes: [Axis; 3],
     head: Vec<u32>,
     next: Vec<u32>,
     prev: Vec<u32>,
+    room: usize,
+    count: Vec<u32>,
+    slots: Vec<u32>,
     cell_of: Vec<u32>,
 }
+
+/// Slots past the last row, so that a row is always read eight entries at a time.
+const SLOT_PADDING: usize = 8;
 
 impl Grid {
     /// The grid for a scene's container, with cells at least `cell_min` wide.
@@ -112,17 +120,76 @@ impl Grid {
             head: vec![NONE; cells],
             next: Vec::new(),
             prev: Vec::new(),
+            room: 0,
+            count: Vec::new(),
+            slots: Vec::new(),
             cell_of: Vec::new(),
         }
     }
 
     pub fn cell_count(&self) -> usize {
-        self.head.len()
+        self.axes.iter().map(|a| a.count).product()
     }
 
-    /// Bytes held by the cell heads and the grains' links.
+    /// Bytes held by the cells (heads or slots) and the grains' links.
     pub fn bytes(&self) -> usize {
-        4 * (self.head.len() + self.next.len() + self.prev.len() + self.cell_of.len())
+        let words = [
+            &self.head,
+            &self.next,
+            &self.prev,
+            &self.count,
+            &self.slots,
+            &self.cell_of,
+        ];
+        4 * words.iter().map(|v| v.len()).sum::<usize>()
+    }
+
+    /// Whether the grains are filed in rows of slots ([`Grid::file_in_slots`]).
+    pub fn slotted(&self) -> bool {
+        self.room > 0
+    }
+
+    /// Files the grains in a row of slots per cell instead of linked lists, each row in its
+    /// cell's order of grains, with room for `room` grains (more where a cell already holds
+    /// more). For neighbour lists, whose rebuilds gather all 27 cells around a grain: copying
+    /// rows waits on nothing, where a linked list is a chain of loads from grain to grain,
+    /// and its length, as good as random, is a branch mispredicted about once a cell.
+    pub fn file_in_slots(&mut self, room: usize) {
+        let cells = self.cell_count();
+        let mut rows: Vec<Vec<u32>> = vec![Vec::new(); cells];
+        for (c, row) in rows.iter_mut().enumerate() {
+            let mut j = self.head[c];
+            while j != NONE {
+                row.push(j);
+                j = self.next[j as usize];
+            }
+        }
+        let fullest = rows.iter().map(Vec::len).max().unwrap_or(0);
+        self.room = room.max(fullest).max(1).next_multiple_of(4);
+        self.count = rows.iter().map(|r| r.len() as u32).collect();
+        self.slots = vec![NONE; cells * self.room + SLOT_PADDING];
+        for (c, row) in rows.iter().enumerate() {
+            self.slots[c * self.room..c * self.room + row.len()].copy_from_slice(row);
+        }
+        self.head = Vec::new();
+        self.next = Vec::new();
+        self.prev = Vec::new();
+    }
+
+    /// Room per cell's row for a fluid at `packing_fraction` of grains of diameter `sigma` in
+    /// cells as wide as this grid's: the mean count, three of its Poisson deviations and two
+    /// (a dense fluid's counts stray less than an ideal gas's; a full row makes every row
+    /// longer, so this is about memory, not safety).
+    pub fn slot_room_for(&self, packing_fraction: f64, sigma: f64) -> usize {
+        let volume: f64 = self.axes.iter().map(|a| a.width).product();
+        let mean = 6.0 * packing_fraction / std::f64::consts::PI * volume / sigma.powi(3);
+        (mean + 3.0 * mean.sqrt() + 2.0).ceil() as usize
+    }
+
+    /// The grains of cell c, when slotted.
+    #[inline(always)]
+    fn row(&self, c: usize) -> &[u32] {
+        &self.slots[c * self.room..c * self.room + self.count[c] as usize]
     }
 
     pub fn coords(&self, cell: u32) -> [usize; 3] {
@@ -154,6 +221,16 @@ impl Grid {
     }
 
     fn insert(&mut self, i: u32, c: u32) {
+        self.cell_of[i as usize] = c;
+        if self.slotted() {
+            if self.count[c as usize] as usize == self.room {
+                self.widen_slots();
+            }
+            let c = c as usize;
+            self.slots[c * self.room + self.count[c] as usize] = i;
+            self.count[c] += 1;
+            return;
+        }
         let h = self.head[c as usize];
         self.next[i as usize] = h;
         self.prev[i as usize] = NONE;
@@ -165,6 +242,19 @@ impl Grid {
     }
 
     fn remove(&mut self, i: u32) {
+        if self.slotted() {
+            // The row's last grain takes the slot i leaves.
+            let c = self.cell_of[i as usize] as usize;
+            let (start, len) = (c * self.room, self.count[c] as usize);
+            let row = &mut self.slots[start..start + len];
+            let m = row
+                .iter()
+                .position(|&j| j == i)
+                .expect("a grain is in its cell");
+            row[m] = row[len - 1];
+            self.count[c] -= 1;
+            return;
+        }
         let (p, n) = (self.prev[i as usize], self.next[i as usize]);
         if p != NONE {
             self.next[p as usize] = n;
@@ -179,6 +269,95 @@ impl Grid {
     pub fn move_to(&mut self, i: usize, c: u32) {
         self.remove(i as u32);
         self.insert(i as u32, c);
+    }
+
+    /// A quarter again as much room in every cell's row (at least four slots more): a row
+    /// fills only where the counts stray far beyond what the room was set for.
+    #[cold]
+    #[inline(never)]
+    fn widen_slots(&mut self) {
+        let wider = (self.room + (self.room / 4).max(4)).next_multiple_of(4);
+        let mut slots = vec![NONE; self.count.len() * wider + SLOT_PADDING];
+        for (c, &len) in self.count.iter().enumerate() {
+            let len = len as usize;
+            slots[c * wider..c * wider + len]
+                .copy_from_slice(&self.slots[c * self.room..c * self.room + len]);
+        }
+        self.slots = slots;
+        self.room = wider;
+    }
+
+    /// Calls `f(j, shift)` for every grain j in the 27 cells around the cell with coordinates
+    /// `k` of a slotted grid, in the order of [`Grid::gather_slots_around`].
+    pub fn for_each_slotted_around(&self, k: [usize; 3], mut f: impl FnMut(usize, DVec3)) {
+        let [x, y, z] = self.stencil(k);
+        for iz in 0..z.len {
+            for iy in 0..y.len {
+                let row = z.offset[iz] + y.offset[iy];
+                for ix in 0..x.len {
+                    let s = DVec3::new(x.shift[ix], y.shift[iy], z.shift[iz]);
+                    for &j in self.row(row + x.offset[ix]) {
+                        f(j as usize, s);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Writes into `near[..len]` the entry (the grain and the image it is seen at) of every
+    /// grain in the 27 cells around the cell with coordinates `k` of a slotted grid, and
+    /// returns `len`: each cell's row is copied whole, eight slots at a time with its image
+    /// code added, and the next row written over what lies past its grains. `near` is only
+    /// lengthened; what lies past `len` is left over.
+    ///
+    /// # Safety
+    /// The processor must support AVX2, and the grid must be slotted.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn gather_slots_around(&self, k: [usize; 3], near: &mut Vec<u32>) -> usize {
+        use std::arch::x86_64::*;
+        let chunks = self.room.div_ceil(8);
+        if near.len() < 27 * self.room + 8 * chunks {
+            near.resize(27 * self.room + 8 * chunks, 0);
+        }
+        let [x, y, z] = self.stencil(k);
+        let (slots, out) = (self.slots.as_ptr(), near.as_mut_ptr());
+        let shifted =
+            |code: usize| _mm256_set1_epi32((code << crate::neighbours::PLACE_BITS) as i32);
+        // An image code is the sum of its axes' parts; a step of −1 adds nothing.
+        let x_image = [0, 1, 2].map(|c| shifted(image_code([period_step(x.shift[c]), -1, -1])));
+        let mut len = 0;
+        for iz in 0..z.len {
+            for iy in 0..y.len {
+                let row = z.offset[iz] + y.offset[iy];
+                let (sy, sz) = (period_step(y.shift[iy]), period_step(z.shift[iz]));
+                let row_image = shifted(image_code([-1, sy, sz]));
+                for (&offset, &x_image) in x.offset[..x.len].iter().zip(&x_image) {
+                    let c = row + offset;
+                    let image = _mm256_add_epi32(x_image, row_image);
+                    let from = slots.wrapping_add(c * self.room) as *const __m256i;
+                    let to = out.wrapping_add(len) as *mut __m256i;
+                    // SAFETY: the row and the padding past the last one hold `chunks`·8 slots
+                    // from the row's start; `near` has room for 27 full rows and a last row's
+                    // `chunks`·8.
+                    unsafe {
+                        let copy = |k: usize| {
+                            let grains = _mm256_loadu_si256(from.add(k));
+                            _mm256_storeu_si256(to.add(k), _mm256_or_si256(grains, image));
+                        };
+                        copy(0);
+                        if chunks > 1 {
+                            copy(1);
+                            for k in 2..chunks {
+                                copy(k);
+                            }
+                        }
+                    }
+                    len += self.count[c] as usize;
+                }
+            }
+        }
+        len
     }
 
     /// Calls `f(j, shift)` for every grain j in the 27 cells around `cell`; `shift` is the
@@ -595,6 +774,9 @@ impl Grid {
                 .then(|| product.checked_mul(axis.count))
                 .flatten()
         });
+        if self.slotted() {
+            return self.check_slots(cells, n, member);
+        }
         if cells != Some(self.head.len()) {
             return Err("the cell grid's size does not match its axes".into());
         }
@@ -619,9 +801,59 @@ impl Grid {
         }
     }
 
+    /// [`Grid::check`] of a slotted grid of `cells` cells.
+    fn check_slots(
+        &self,
+        cells: Option<usize>,
+        n: usize,
+        member: impl Fn(usize) -> bool,
+    ) -> std::result::Result<(), String> {
+        let linked = self.head.len() + self.next.len() + self.prev.len();
+        if cells != Some(self.count.len())
+            || self.slots.len() != self.count.len() * self.room + SLOT_PADDING
+            || linked != 0
+            || self.room % 4 != 0
+        {
+            return Err("the cell grid's size does not match its axes".into());
+        }
+        if self.cell_of.len() != n {
+            return Err(format!("the cell grid does not list {n} grains"));
+        }
+        let mut seen = vec![false; n];
+        for c in 0..self.count.len() {
+            if self.count[c] as usize > self.room {
+                return Err(format!("the list of grains in cell {c} is broken"));
+            }
+            for &j in self.row(c) {
+                let i = j as usize;
+                if i >= n || seen[i] || self.cell_of[i] as usize != c {
+                    return Err(format!("the list of grains in cell {c} is broken"));
+                }
+                seen[i] = true;
+            }
+        }
+        match (0..n).find(|&i| seen[i] != member(i)) {
+            Some(i) => Err(format!("grain {i} is not in the cells it belongs to")),
+            None => Ok(()),
+        }
+    }
+
     /// Follows the grains to new storage places (grain `old` is now `new_of_old[old]`), keeping
     /// every cell's list in the same order of grains.
     pub fn relabel(&mut self, new_of_old: &[u32]) {
+        if self.slotted() {
+            for (c, &len) in self.count.iter().enumerate() {
+                for j in &mut self.slots[c * self.room..c * self.room + len as usize] {
+                    *j = new_of_old[*j as usize];
+                }
+            }
+            let mut cell_of = vec![NONE; new_of_old.len()];
+            for (old, &new) in new_of_old.iter().enumerate() {
+                cell_of[new as usize] = self.cell_of[old];
+            }
+            self.cell_of = cell_of;
+            return;
+        }
         let map = |j: u32| {
             if j == NONE {
                 NONE
@@ -728,6 +960,9 @@ mod tests {
             head: vec![NONE; cells],
             next: Vec::new(),
             prev: Vec::new(),
+            room: 0,
+            count: Vec::new(),
+            slots: Vec::new(),
             cell_of: Vec::new(),
         };
         let positions: Vec<DVec3> = (0..n)
@@ -797,5 +1032,72 @@ mod tests {
             }
         }
         assert!(crowded_cells > 10, "{crowded_cells} cells hold four grains");
+    }
+
+    /// Slotting keeps each cell's grains in their order; after grains move (rows widening
+    /// where a crowd outgrows them) and are stored in a new order, the grid still holds every
+    /// grain once, in the cell it was moved to, and the eight-wide gathering lists what the
+    /// slotted walk visits, in its order.
+    #[test]
+    fn slotted_cells_keep_their_grains_and_gather_what_the_walk_visits() {
+        let shapes = [
+            ([6, 5, 7], [true, true, true]),
+            ([4, 3, 5], [false, false, false]),
+            ([2, 1, 5], [true, true, true]),
+        ];
+        for (s, (counts, periodic)) in shapes.into_iter().enumerate() {
+            for n in [1, 40, 200] {
+                let mut grid = crowded_grid(counts, periodic, n, 5 + s as u64 * 100 + n as u64);
+                let mut slotted = grid.clone();
+                slotted.file_in_slots(4);
+                assert!(slotted.slotted() && !grid.slotted());
+                assert_eq!(slotted.check(n, |_| true), Ok(()));
+                for i in 0..n {
+                    let k = grid.coords(grid.cell_of(i));
+                    let (mut linked, mut rows) = (Vec::new(), Vec::new());
+                    grid.for_each_neighbour_at(k, |j, s| linked.push((j, s)));
+                    slotted.for_each_slotted_around(k, |j, s| rows.push((j, s)));
+                    assert_eq!(rows, linked, "grain {i}");
+                }
+                let room = slotted.room;
+                let cells = grid.cell_count() as u64;
+                let mut state = 99 + n as u64;
+                let mut draw = |m: u64| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    (state >> 33) % m
+                };
+                for _ in 0..4 * n {
+                    // Most moves into cell 0, so that its row outgrows its room.
+                    let (i, c) = (draw(n as u64) as usize, draw(cells) * draw(2));
+                    slotted.move_to(i, c as u32);
+                    grid.move_to(i, c as u32);
+                }
+                assert_eq!(slotted.check(n, |_| true), Ok(()));
+                assert!(
+                    n < 40 || slotted.room > room,
+                    "room {} for {n} grains",
+                    slotted.room
+                );
+                assert!((0..n).all(|i| slotted.cell_of(i) == grid.cell_of(i)));
+                let new_of_old: Vec<u32> = (0..n as u32).rev().collect();
+                slotted.relabel(&new_of_old);
+                assert_eq!(slotted.check(n, |_| true), Ok(()));
+                assert!((0..n).all(|i| slotted.cell_of(n - 1 - i) == grid.cell_of(i)));
+                #[cfg(target_arch = "x86_64")]
+                if is_x86_feature_detected!("avx2") {
+                    let mut near = Vec::new();
+                    for i in 0..n {
+                        let k = slotted.coords(slotted.cell_of(i));
+                        let mut walked = Vec::new();
+                        slotted.for_each_slotted_around(k, |j, s| {
+                            walked.push(entry(j, shift_code(s)))
+                        });
+                        // SAFETY: the processor has AVX2 and the grid is slotted.
+                        let len = unsafe { slotted.gather_slots_around(k, &mut near) };
+                        assert_eq!(&near[..len], &walked[..], "grain {i} in cell {k:?}");
+                    }
+                }
+            }
+        }
     }
 }

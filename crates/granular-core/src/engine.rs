@@ -676,6 +676,9 @@ impl Simulation {
             near.clear();
         }
         self.lists = Some(lists);
+        let grid = &mut self.levels.grids[0];
+        let room = grid.slot_room_for(self.scene.packing_fraction(), sigma);
+        grid.file_in_slots(room);
     }
 
     /// The skin of the neighbour lists this run uses, in σ (0: it uses cells).
@@ -1867,7 +1870,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             // SAFETY: the processor has AVX2, and every gathered entry names a grain of this
             // simulation with an image code below 27.
             unsafe {
-                let (len, _) = grid.gather_around(k, near);
+                let len = grid.gather_slots_around(k, near);
                 let kept = crate::neighbours::keep_within_reach(
                     &mut near[..len],
                     centre,
@@ -1881,21 +1884,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             #[cfg(not(target_arch = "x86_64"))]
             unreachable!("four-wide tests run only on x86-64");
         } else {
-            // Written out as in `predict`: one walk shared through a closure taking the image
-            // cost 7–11% more instructions per event.
             near.clear();
-            let inside = grid.for_each_neighbour_inside(k, |j| {
+            grid.for_each_slotted_around(k, |j, shift| {
                 if j != i {
-                    entry_if_near(near, centre, reach, p, j, Image::Own);
+                    entry_if_near(near, centre, reach, p, j, Image::Shifted(shift));
                 }
             });
-            if !inside {
-                grid.for_each_neighbour_at(k, |j, shift| {
-                    if j != i {
-                        entry_if_near(near, centre, reach, p, j, Image::Shifted(shift));
-                    }
-                });
-            }
             joined = lists.replace(i, near, &mut self.old_row);
         }
         let sim = &*self.sim;
