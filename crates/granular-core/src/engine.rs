@@ -1308,6 +1308,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             if prefetching {
                 self.prefetch_upcoming();
             }
+            // On lists the grain's row (and a partner's, below) is read by whatever the event
+            // turns out to be, a prediction or a rebuild, after the event's own loads: starting
+            // it now overlaps the waits (+4% at N = 10 976, where nothing else is prefetched).
+            if let Some(lists) = &self.sim.lists {
+                lists.prefetch_row(i);
+            }
             // On lists a grain's stored event is its next change of velocity, and its queue
             // entry comes earlier where it leaves its skin first.
             if listed && t < self.sim.events[i].time {
@@ -1320,6 +1326,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     partner_counter,
                 } => {
                     let j = partner as usize;
+                    if let Some(lists) = &self.sim.lists {
+                        lists.prefetch_row(j);
+                    }
                     if self.sim.grains.counter[j] == partner_counter {
                         self.collide_pair(i, j);
                         self.predict(i);
