@@ -2523,14 +2523,23 @@ mod tests {
 
     /// Every pair that would touch, if nothing changed, is due to be looked at again by then:
     /// its contact comes no earlier than the next event of one of its grains, found by
-    /// testing all pairs at stops along a dense run. On neighbour lists a rebuild looks at
+    /// testing all pairs at stops along dense runs (an elastic gas on cells and on two skins,
+    /// a heated one, whose kicks change velocities between collisions, on lists). On
+    /// neighbour lists a rebuild looks at
     /// no pair it already listed, so a listed pair's contact must come no earlier than one of
     /// its grains' stored events (their next change of velocity, or a prediction made afresh),
     /// and any other pair's no earlier than one of them leaving its skin.
     #[test]
     fn no_pair_touches_before_one_of_its_grains_is_due() {
-        for skin in [0.0, 0.1, 0.25] {
-            let mut scene = crate::presets::elastic_gas(500, 0.45, 2).unwrap();
+        let elastic = || crate::presets::elastic_gas(500, 0.45, 2).unwrap();
+        let heated = || crate::presets::heated_gas(500, 0.4, 0.7, 3).unwrap();
+        for (gas, skin) in [
+            (elastic(), 0.0),
+            (elastic(), 0.1),
+            (elastic(), 0.25),
+            (heated(), 0.25),
+        ] {
+            let mut scene = gas;
             scene.numerics.neighbour_skin = Some(skin);
             let mut sim = Simulation::new(scene).unwrap();
             let (n, size) = (sim.n(), sim.size);
@@ -2553,7 +2562,8 @@ mod tests {
                             nearest_image(dr[a], size[a])
                         }));
                         let dv = state[i].1 - state[j].1;
-                        let (b, c) = (dr.dot(dv), dr.length_squared() - 1.0);
+                        let apart = sim.grains.flight[i].radius + sim.grains.flight[j].radius;
+                        let (b, c) = (dr.dot(dv), dr.length_squared() - apart * apart);
                         let disc = b * b - dv.length_squared() * c;
                         if b >= 0.0 || disc < 0.0 {
                             continue;
