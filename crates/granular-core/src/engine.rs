@@ -2524,11 +2524,11 @@ mod tests {
     /// Every pair that would touch, if nothing changed, is due to be looked at again by then:
     /// its contact comes no earlier than the next event of one of its grains, found by
     /// testing all pairs at stops along dense runs (an elastic gas on cells and on two skins,
-    /// a heated one, whose kicks change velocities between collisions, on lists). On
-    /// neighbour lists a rebuild looks at
-    /// no pair it already listed, so a listed pair's contact must come no earlier than one of
-    /// its grains' stored events (their next change of velocity, or a prediction made afresh),
-    /// and any other pair's no earlier than one of them leaving its skin.
+    /// and on lists a heated one, whose kicks change velocities between collisions). On
+    /// neighbour lists a rebuild looks at no pair it already listed, so a listed pair's
+    /// contact must come no earlier than one of its grains' stored events (their next change
+    /// of velocity, or a prediction made afresh), and any other pair's no earlier than one of
+    /// them leaving its skin.
     #[test]
     fn no_pair_touches_before_one_of_its_grains_is_due() {
         let elastic = || crate::presets::elastic_gas(500, 0.45, 2).unwrap();
