@@ -243,7 +243,6 @@ impl Grid {
 
     fn remove(&mut self, i: u32) {
         if self.slotted() {
-            // The row's last grain takes the slot i leaves.
             let c = self.cell_of[i as usize] as usize;
             let (start, len) = (c * self.room, self.count[c] as usize);
             let row = &mut self.slots[start..start + len];
@@ -251,8 +250,7 @@ impl Grid {
                 .iter()
                 .position(|&j| j == i)
                 .expect("a grain is in its cell");
-            row[m] = row[len - 1];
-            self.count[c] -= 1;
+            crate::rows::remove_at(row, &mut self.count[c], m);
             return;
         }
         let (p, n) = (self.prev[i as usize], self.next[i as usize]);
@@ -277,13 +275,14 @@ impl Grid {
     #[inline(never)]
     fn widen_slots(&mut self) {
         let wider = (self.room + (self.room / 4).max(4)).next_multiple_of(4);
-        let mut slots = vec![NONE; self.count.len() * wider + SLOT_PADDING];
-        for (c, &len) in self.count.iter().enumerate() {
-            let len = len as usize;
-            slots[c * wider..c * wider + len]
-                .copy_from_slice(&self.slots[c * self.room..c * self.room + len]);
-        }
-        self.slots = slots;
+        self.slots = crate::rows::restride(
+            &self.slots,
+            &self.count,
+            self.room,
+            wider,
+            NONE,
+            SLOT_PADDING,
+        );
         self.room = wider;
     }
 

@@ -1846,8 +1846,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     /// Its stored contact stands against every neighbour that stays listed: nothing has
     /// changed for those that kept their velocities, and one that has changed velocity since
     /// tested this grain itself, keeping their contact if it came before this grain's event.
-    /// So only the neighbours brought in are tested. A stored contact that has gone stale stays
-    /// until its time, when the grain is predicted again in full.
+    /// So only the neighbours brought in are tested, unless the stored contact has gone stale:
+    /// then the grain is predicted again in full now, which its stale event would do later.
     fn rebuild(&mut self, i: usize) {
         self.advance_grain(i);
         let sim = &mut *self.sim;

@@ -25,6 +25,7 @@ pub mod presets;
 pub mod queue;
 pub mod replicas;
 pub mod rng;
+pub mod rows;
 pub mod sampling;
 pub mod scene;
 pub mod snapshot;

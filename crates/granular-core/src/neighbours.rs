@@ -148,7 +148,7 @@ impl NeighbourLists {
                 let (start, n) = (j * self.capacity, self.len[j] as usize);
                 let row = &mut self.entries[start..start + n];
                 if let Some(m) = row.iter().position(|&x| x & PLACE_MASK == i as u32) {
-                    Self::remove_at(row, &mut self.len[j], m);
+                    crate::rows::remove_at(row, &mut self.len[j], m);
                 }
             }
         }
@@ -220,7 +220,7 @@ impl NeighbourLists {
                 let row = &mut self.entries[start..start + n];
                 // SAFETY: the processor supports AVX2.
                 if let Some(m) = unsafe { position_avx2(row, i as u32, PLACE_MASK) } {
-                    Self::remove_at(row, &mut self.len[j], m);
+                    crate::rows::remove_at(row, &mut self.len[j], m);
                 }
             }
         }
@@ -237,26 +237,13 @@ impl NeighbourLists {
         joined
     }
 
-    /// Takes entry m off a row of `len` entries, the last entry taking its slot.
-    #[inline(always)]
-    fn remove_at(row: &mut [u32], len: &mut u32, m: usize) {
-        row[m] = row[row.len() - 1];
-        *len -= 1;
-    }
-
     /// A quarter again as much room in every row (at least four entries more): a row fills
     /// only where the counts stray far beyond what the room was set for, once or twice a run.
     #[cold]
     #[inline(never)]
     fn widen(&mut self) {
         let wider = self.capacity + (self.capacity / 4).max(4);
-        let mut entries = vec![0; self.len.len() * wider];
-        for (i, &len) in self.len.iter().enumerate() {
-            let len = len as usize;
-            entries[i * wider..i * wider + len]
-                .copy_from_slice(&self.entries[i * self.capacity..i * self.capacity + len]);
-        }
-        self.entries = entries;
+        self.entries = crate::rows::restride(&self.entries, &self.len, self.capacity, wider, 0, 0);
         self.capacity = wider;
     }
 
