@@ -1805,17 +1805,16 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if self.four_wide {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2, and every listed entry names a grain of this
-            // simulation with an image code below 27.
+            // simulation with an image code below 27. A row that sees every neighbour at its
+            // own position (about two in three at N = 10 976: grains a list reach from every
+            // face) is tested without image shifts.
             unsafe {
-                pairs_avx2::pair_tests::<GRAVITY, true>(
-                    &partners,
-                    &self.image_shift,
-                    entries,
-                    p,
-                    v,
-                    r,
-                    best,
-                );
+                let tests = if pairs_avx2::all_own_images(entries) {
+                    pairs_avx2::pair_tests::<GRAVITY, false>
+                } else {
+                    pairs_avx2::pair_tests::<GRAVITY, true>
+                };
+                tests(&partners, &self.image_shift, entries, p, v, r, best);
             }
         } else {
             for &entry in entries {

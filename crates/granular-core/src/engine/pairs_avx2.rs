@@ -16,7 +16,7 @@ use std::mem::offset_of;
 use glam::DVec3;
 
 use super::{Event, Flight, Kind, Partners};
-use crate::neighbours::split;
+use crate::neighbours::{split, OWN_IMAGE, PLACE_BITS};
 
 /// Whether this processor runs the four-wide test (checked once and remembered by std).
 #[inline]
@@ -192,6 +192,28 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
     }
 }
 
+/// Whether every entry sees its neighbour at its own position (no periodic image), read
+/// eight entries at a time: such a row needs no image shifts, and most rows are such.
+///
+/// # Safety
+/// The processor must support AVX2 ([`available`]).
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn all_own_images(entries: &[u32]) -> bool {
+    let own = _mm256_set1_epi32(OWN_IMAGE as i32);
+    let lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
+    let mut other = _mm256_setzero_si256();
+    for start in (0..entries.len()).step_by(8) {
+        let left = (entries.len() - start) as i32;
+        let taken = _mm256_cmpgt_epi32(_mm256_set1_epi32(left), lane);
+        // SAFETY: only the taken lanes, all within `entries`, are read.
+        let e = _mm256_maskload_epi32(entries.as_ptr().add(start) as *const i32, taken);
+        let code = _mm256_srli_epi32::<{ PLACE_BITS as i32 }>(e);
+        let differs = _mm256_andnot_si256(_mm256_cmpeq_epi32(code, own), taken);
+        other = _mm256_or_si256(other, differs);
+    }
+    _mm256_testz_si256(other, other) == 1
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -236,6 +258,37 @@ mod tests {
         // SAFETY: the caller has checked AVX2; entries name grains of `partners`, codes < 27.
         unsafe { tests(partners, shift, entries, p, v, r, &mut wide) };
         (scalar, wide)
+    }
+
+    /// Rows of every length up to three loads' worth, own images with now and then another
+    /// one anywhere in the row (the last entry included): the eight-wide check answers as
+    /// looking at each entry does.
+    #[test]
+    fn a_row_is_all_own_images_exactly_when_each_entry_is() {
+        if !available() {
+            return;
+        }
+        let mut rng = Rng::new(5);
+        let (mut own, mut other) = (0, 0);
+        for trial in 0..20_000 {
+            let len = trial % 25;
+            let row: Vec<u32> = (0..len)
+                .map(|k| {
+                    let code = if rng.uniform() < 0.04 {
+                        (rng.uniform() * 27.0) as usize % 27
+                    } else {
+                        OWN_IMAGE
+                    };
+                    entry(k * 1000 + trial, code)
+                })
+                .collect();
+            let expected = row.iter().all(|&e| split(e).1 == OWN_IMAGE);
+            // SAFETY: the processor has AVX2.
+            assert_eq!(unsafe { all_own_images(&row) }, expected, "{row:?}");
+            own += expected as usize;
+            other += !expected as usize;
+        }
+        assert!(own > 5000 && other > 5000, "{own} all own, {other} not");
     }
 
     /// Crowds of grains around one, at all ages, some touching it, some partners with earlier
