@@ -185,6 +185,15 @@ impl EventQueue {
         crate::memory::prefetch(&self.prev[i]);
     }
 
+    /// Starts loading the links that taking grain `i` off its bucket's list rewrites (those of
+    /// the grains before and after it), once [`prefetch`](Self::prefetch) has brought its own.
+    /// For a grain in the heap these name no grain, and only start loading a line.
+    #[inline]
+    pub fn prefetch_neighbours(&self, i: usize) {
+        crate::memory::prefetch_element(&self.next, self.prev[i] as usize);
+        crate::memory::prefetch_element(&self.prev, self.next[i] as usize);
+    }
+
     /// Opens the next bucket that holds a grain, rebuilding the calendar when the last one is
     /// used up; false when no grain has a finite time. Rare (every few events), so kept out of
     /// line.
