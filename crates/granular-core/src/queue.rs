@@ -187,7 +187,8 @@ impl EventQueue {
 
     /// Starts loading the links that taking grain `i` off its bucket's list rewrites (those of
     /// the grains before and after it), once [`prefetch`](Self::prefetch) has brought its own.
-    /// For a grain in the heap these name no grain, and only start loading a line.
+    /// For a grain in the heap they are no list neighbours (`next` holds its heap index), and
+    /// the prefetch only loads lines that go unused.
     #[inline]
     pub fn prefetch_neighbours(&self, i: usize) {
         crate::memory::prefetch_element(&self.next, self.prev[i] as usize);
