@@ -1809,8 +1809,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2, and every listed entry names a grain of this
             // simulation with an image code below 27. A row that sees every neighbour at its
-            // own position (about two in three at N = 10 976: grains a list reach from every
-            // face) is tested without image shifts.
+            // own position (three tested rows in four at N = 10 976, nineteen in twenty at
+            // 10⁶: grains away from the faces) is tested without image shifts.
             unsafe {
                 let tests = if pairs_avx2::all_own_images(entries) {
                     pairs_avx2::pair_tests::<GRAVITY, false>
