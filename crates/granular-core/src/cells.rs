@@ -238,7 +238,6 @@ impl Grid {
             self.prev[h as usize] = i;
         }
         self.head[c as usize] = i;
-        self.cell_of[i as usize] = c;
     }
 
     fn remove(&mut self, i: u32) {
@@ -344,6 +343,8 @@ impl Grid {
                             let grains = _mm256_loadu_si256(from.add(k));
                             _mm256_storeu_si256(to.add(k), _mm256_or_si256(grains, image));
                         };
+                        // Written out for the usual one or two chunks: a plain loop over
+                        // the chunks cost 60 more instructions an event on lists.
                         copy(0);
                         if chunks > 1 {
                             copy(1);

@@ -139,23 +139,56 @@ impl NeighbourLists {
     /// their rows need not be read. On return `near` starts with the entries that joined, and
     /// their count is returned; `old` is room for the row as it was.
     pub fn replace(&mut self, i: usize, near: &mut [u32], old: &mut Vec<u32>) -> usize {
+        self.write_row(i, near, old);
+        let find = |row: &[u32]| row.iter().position(|&x| x & PLACE_MASK == i as u32);
+        self.take_off_leavers(old, |e| near.contains(&e), find);
+        self.list_joiners(i, near, |e| old.contains(&e))
+    }
+
+    /// Makes `row` grain i's row, widening every row if it does not fit, and `old` the row as
+    /// it was.
+    #[inline(always)]
+    fn write_row(&mut self, i: usize, row: &[u32], old: &mut Vec<u32>) {
         old.clear();
         old.extend_from_slice(self.of(i));
-        self.write_row(i, near);
-        for &e in old.iter() {
-            if !near.contains(&e) {
+        while row.len() > self.capacity {
+            self.widen();
+        }
+        let start = i * self.capacity;
+        self.entries[start..start + row.len()].copy_from_slice(row);
+        self.len[i] = row.len() as u32;
+    }
+
+    /// Takes a grain off the row of each entry of its old row `old` that is not on its new
+    /// one (`on_new`), finding it there with `find`.
+    #[inline(always)]
+    fn take_off_leavers(
+        &mut self,
+        old: &[u32],
+        on_new: impl Fn(u32) -> bool,
+        find: impl Fn(&[u32]) -> Option<usize>,
+    ) {
+        for &e in old {
+            if !on_new(e) {
                 let j = (e & PLACE_MASK) as usize;
                 let (start, n) = (j * self.capacity, self.len[j] as usize);
                 let row = &mut self.entries[start..start + n];
-                if let Some(m) = row.iter().position(|&x| x & PLACE_MASK == i as u32) {
+                if let Some(m) = find(row) {
                     crate::rows::remove_at(row, &mut self.len[j], m);
                 }
             }
         }
+    }
+
+    /// Lists i, at the opposite image, on the row of each entry of its new row `near` that
+    /// was not on its old one (`on_old`), and moves those entries to the front of `near`;
+    /// returns how many joined.
+    #[inline(always)]
+    fn list_joiners(&mut self, i: usize, near: &mut [u32], on_old: impl Fn(u32) -> bool) -> usize {
         let mut joined = 0;
         for k in 0..near.len() {
             let e = near[k];
-            if !old.contains(&e) {
+            if !on_old(e) {
                 let (j, code) = split(e);
                 self.push(j, i, 26 - code);
                 near[joined] = e;
@@ -163,17 +196,6 @@ impl NeighbourLists {
             }
         }
         joined
-    }
-
-    /// Makes `row` grain i's row, widening every row if it does not fit.
-    #[inline]
-    fn write_row(&mut self, i: usize, row: &[u32]) {
-        while row.len() > self.capacity {
-            self.widen();
-        }
-        let start = i * self.capacity;
-        self.entries[start..start + row.len()].copy_from_slice(row);
-        self.len[i] = row.len() as u32;
     }
 
     /// [`replace`](Self::replace), with the old and new rows held in registers (up to 16
@@ -190,9 +212,7 @@ impl NeighbourLists {
         if near.len() > 16 || self.len[i] > 16 {
             return self.replace(i, near, old);
         }
-        old.clear();
-        old.extend_from_slice(self.of(i));
-        self.write_row(i, near);
+        self.write_row(i, near, old);
         // Up to 16 entries in two vectors, the lanes past the end holding u32::MAX, which is
         // no entry (image codes stop at 26).
         let lane = _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0);
@@ -213,28 +233,10 @@ impl NeighbourLists {
             _mm256_testz_si256(hit, hit) == 0
         };
         let (new_row, old_row) = (held(near), held(old));
-        for &e in old.iter() {
-            if !held_in(e, new_row) {
-                let j = (e & PLACE_MASK) as usize;
-                let (start, n) = (j * self.capacity, self.len[j] as usize);
-                let row = &mut self.entries[start..start + n];
-                // SAFETY: the processor supports AVX2.
-                if let Some(m) = unsafe { position_avx2(row, i as u32, PLACE_MASK) } {
-                    crate::rows::remove_at(row, &mut self.len[j], m);
-                }
-            }
-        }
-        let mut joined = 0;
-        for k in 0..near.len() {
-            let e = near[k];
-            if !held_in(e, old_row) {
-                let (j, code) = split(e);
-                self.push(j, i, 26 - code);
-                near[joined] = e;
-                joined += 1;
-            }
-        }
-        joined
+        // SAFETY: the processor supports AVX2.
+        let find = |row: &[u32]| unsafe { position_avx2(row, i as u32, PLACE_MASK) };
+        self.take_off_leavers(old, |e| held_in(e, new_row), find);
+        self.list_joiners(i, near, |e| held_in(e, old_row))
     }
 
     /// A quarter again as much room in every row (at least four entries more): a row fills
