@@ -279,9 +279,10 @@ pub struct Grains {
     /// without it: t_c and the model stay as the scene set them).
     pub last_collision: Vec<f64>,
     /// Species index: 16 bits, as a scene holds at most
-    /// [`MAX_SPECIES`](crate::scene::MAX_SPECIES) species.
+    /// [`MAX_SPECIES`](crate::scene::MAX_SPECIES) species (empty in a scene of one species,
+    /// where every grain's is 0).
     pub species: Vec<u16>,
-    /// Which neighbour grid (size class) the grain lives in.
+    /// Which neighbour grid (size class) the grain lives in (empty where there is one grid).
     pub level: Vec<u8>,
 }
 
@@ -438,8 +439,7 @@ pub struct Simulation {
     /// grain's id is its index in the scene.
     grains: Grains,
     events: Vec<PackedEvent>,
-    /// Id of the grain stored at each place, and place of each id.
-    id_of: Vec<u32>,
+    /// Place of each grain id (the queue holds the id of the grain at each place).
     place_of: Vec<u32>,
     /// Event count at which grains are next sorted in memory, and the events between sorts.
     next_sort: u64,
@@ -527,13 +527,19 @@ impl Simulation {
             counter: vec![0; n],
             last_collision: Vec::new(),
             level: Vec::new(),
-            species,
+            species: if scene.species.len() == 1 {
+                Vec::new()
+            } else {
+                species
+            },
         };
         let positions: Vec<DVec3> = grains.flight.iter().map(|f| f.position).collect();
         let skin = scene.neighbour_skin();
         let (levels, level) = Levels::new(&scene, &positions, skin);
         let mut grains = grains;
-        grains.level = level;
+        if levels.grids.len() > 1 {
+            grains.level = level;
+        }
         let c = scene.container;
         let (drive, lid) = match c.z {
             Vertical::Plate { lid } => (scene.drive, lid),
@@ -577,7 +583,6 @@ impl Simulation {
         let mut sim = Simulation {
             grains,
             events: vec![NO_EVENT.into(); n],
-            id_of: (0..n as u32).collect(),
             place_of: (0..n as u32).collect(),
             next_sort: sort_every,
             sort_every,
@@ -710,12 +715,11 @@ impl Simulation {
     fn sort_in_memory(&mut self) {
         self.next_sort = self.counters.events.saturating_add(self.sort_every);
         let n = self.n();
-        let g = &self.grains;
         let grids = &self.levels.grids;
         let mut old_of_new: Vec<u32> = (0..n as u32).collect();
         old_of_new.sort_by_key(|&k| {
-            let level = g.level[k as usize];
-            (level, grids[level as usize].cell_of(k as usize))
+            let level = self.level_at(k as usize);
+            (level, grids[level].cell_of(k as usize))
         });
         let mut new_of_old = vec![0u32; n];
         for (new, &old) in old_of_new.iter().enumerate() {
@@ -739,10 +743,6 @@ impl Simulation {
                 e.partner = new_of_old[e.partner as usize];
             }
         }
-        gather(&mut self.id_of, &old_of_new);
-        for (place, &id) in self.id_of.iter().enumerate() {
-            self.place_of[id as usize] = place as u32;
-        }
         for grid in &mut self.levels.grids {
             grid.relabel(&new_of_old);
         }
@@ -750,6 +750,9 @@ impl Simulation {
             lists.relabel(&old_of_new, &new_of_old);
         }
         self.queue.relabel(&new_of_old);
+        for (place, &id) in self.queue.ids().iter().enumerate() {
+            self.place_of[id as usize] = place as u32;
+        }
     }
 
     /// Local time of the next schedule entry: the requested cycle and phase, moved on for a
@@ -1013,7 +1016,7 @@ impl Simulation {
     }
 
     pub fn species_of(&self, i: usize) -> u32 {
-        self.grains.species[self.place_of[i] as usize].into()
+        self.species_at(self.place_of[i] as usize) as u32
     }
 
     pub fn radius(&self, i: usize) -> f64 {
@@ -1113,7 +1116,6 @@ impl Simulation {
         let cells: usize = self.levels.grids.iter().map(Grid::bytes).sum();
         let total = grains
             + size(&self.events)
-            + size(&self.id_of)
             + size(&self.place_of)
             + self.queue.bytes()
             + cells
@@ -2000,8 +2002,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                         .map_or((0.0, 0.0), |m| (m.height(sim.now), m.phase(sim.now)));
                     recorder.records.push(CollisionRecord {
                         time,
-                        first: sim.id_of[i],
-                        second: sim.id_of[j],
+                        first: sim.queue.id(i),
+                        second: sim.queue.id(j),
                         first_position: g.flight[i].position,
                         second_position: g.flight[i].position - dr,
                         first_velocity: g.flight[i].velocity,

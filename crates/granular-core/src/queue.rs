@@ -218,6 +218,18 @@ impl EventQueue {
         self.time[i]
     }
 
+    /// Id of the grain at place i: the queue keeps it for its tie-breaks, and it is the only
+    /// copy.
+    #[inline]
+    pub fn id(&self, i: usize) -> u32 {
+        self.id[i]
+    }
+
+    /// Ids of the grains by place.
+    pub fn ids(&self) -> &[u32] {
+        &self.id
+    }
+
     /// Re-schedules grain `i` at time `t`.
     #[inline]
     pub fn schedule(&mut self, i: usize, t: f64) {
@@ -265,15 +277,10 @@ impl EventQueue {
     }
 
     /// Why this queue, as read back from a file, does not hold the grains with event times
-    /// `times` and ids `ids` (by storage place), if it does not. With `earlier_allowed` a
-    /// grain may be queued before its event time (on neighbour lists, where it leaves its
-    /// skin first).
-    pub(crate) fn check(
-        &self,
-        times: &[f64],
-        ids: &[u32],
-        earlier_allowed: bool,
-    ) -> Result<(), String> {
+    /// `times` (by storage place), if it does not. With `earlier_allowed` a grain may be
+    /// queued before its event time (on neighbour lists, where it leaves its skin first).
+    /// Its ids are checked against the places of the grains by their owner.
+    pub(crate) fn check(&self, times: &[f64], earlier_allowed: bool) -> Result<(), String> {
         let n = times.len();
         if self.time.len() != n || self.id.len() != n {
             return Err(format!(
@@ -281,10 +288,9 @@ impl EventQueue {
                 self.time.len()
             ));
         }
-        for i in 0..n {
-            let fits = self.time[i].to_bits() == times[i].to_bits()
-                || (earlier_allowed && self.time[i] < times[i]);
-            if !fits || self.id[i] != ids[i] {
+        for (i, (&queued, &due)) in self.time.iter().zip(times).enumerate() {
+            let fits = queued.to_bits() == due.to_bits() || (earlier_allowed && queued < due);
+            if !fits {
                 return Err(format!(
                     "queue entry {i} does not match the events of the grains"
                 ));

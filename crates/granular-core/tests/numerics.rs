@@ -4,7 +4,7 @@
 mod common;
 
 use granular_core::presets::elastic_gas;
-use granular_core::scene::Heating;
+use granular_core::scene::{Heating, Species};
 use granular_core::{Collapse, Material, Scene, Simulation};
 
 fn pairs(scene: Scene, until: f64) -> (Vec<(f64, u32, u32)>, u64) {
@@ -72,9 +72,9 @@ fn root_tolerance_bounds_the_gap_left_at_plate_contacts() {
     assert!(gaps[2] > 100.0 * gaps[0].max(1e-15), "gaps {gaps:?}");
 }
 
-/// A smooth gas without heating or collapse protection keeps no angular velocities, previous
-/// collision times or kick order per grain, and fits 150 bytes a grain; rotation, protection
-/// and heating each add their own array.
+/// A smooth gas of one species without heating or collapse protection keeps no angular
+/// velocities, previous collision times, kick order or species per grain, and fits 150 bytes
+/// a grain; rotation, protection, heating and a second species each add their own array.
 #[test]
 fn each_grain_holds_only_what_the_scene_needs() {
     let gas = elastic_gas(4000, 0.3, 1).unwrap();
@@ -106,6 +106,18 @@ fn each_grain_holds_only_what_the_scene_needs() {
                 })
             },
             4.0,
+        ),
+        (
+            "a second species",
+            &|s: &mut Scene| {
+                let heavier = Species {
+                    mass: 2.0 * s.species[0].mass,
+                    ..s.species[0]
+                };
+                s.species.push(heavier);
+                s.grains.species[0] = 1;
+            },
+            2.0,
         ),
     ] {
         let more = bytes(change) - smooth;

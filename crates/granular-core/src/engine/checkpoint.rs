@@ -36,7 +36,7 @@ const MAGIC: [u8; 8] = *b"GRANCKPT";
 
 /// Version of the layout and of the serialised state; a file of another version is refused.
 /// It changes whenever a stored type does.
-const FORMAT_VERSION: u32 = 7;
+const FORMAT_VERSION: u32 = 8;
 
 const HEADER: usize = 44;
 
@@ -108,10 +108,18 @@ impl Simulation {
             ("angular velocities", g.angular_velocity.len(), spins),
             ("collision counters", g.counter.len(), n),
             ("last collision times", g.last_collision.len(), dated),
-            ("species", g.species.len(), n),
-            ("levels", g.level.len(), n),
+            (
+                "species",
+                g.species.len(),
+                if self.species_count > 1 { n } else { 0 },
+            ),
+            (
+                "levels",
+                g.level.len(),
+                if self.levels.grids.len() > 1 { n } else { 0 },
+            ),
             ("events", self.events.len(), n),
-            ("ids by place", self.id_of.len(), n),
+            ("ids by place", self.queue.len(), n),
             ("places by id", self.place_of.len(), n),
             (
                 "grains in the kick order",
@@ -141,7 +149,7 @@ impl Simulation {
             return Err("grains and neighbour grids do not match".into());
         }
         for (l, grid) in levels.grids.iter().enumerate() {
-            grid.check(n, |i| g.level[i] as usize == l)?;
+            grid.check(n, |i| self.level_at(i) == l)?;
         }
         if let Some(lists) = &self.lists {
             lists.check(n)?;
@@ -164,14 +172,13 @@ impl Simulation {
             }
         }
         if (0..n).any(|k| {
-            let id = self.id_of[k] as usize;
+            let id = self.queue.id(k) as usize;
             id >= n || self.place_of[id] as usize != k
         }) {
             return Err("grain ids and storage places do not match".into());
         }
         let times: Vec<f64> = self.events.iter().map(|e| e.time).collect();
-        self.queue
-            .check(&times, &self.id_of, self.lists.is_some())?;
+        self.queue.check(&times, self.lists.is_some())?;
         let mut kicked = vec![false; n];
         for &i in &self.kick_order.order {
             if i as usize >= n || std::mem::replace(&mut kicked[i as usize], true) {
