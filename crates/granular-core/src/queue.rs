@@ -380,14 +380,30 @@ impl EventQueue {
         }
     }
 
-    /// Moves the list of the bucket that has just become current into the heap.
+    /// Moves the list of the bucket that has just become current into the heap, which is
+    /// empty: the entries are put in (time, id) order, and an ordered array is a heap, with no
+    /// sifting. A bucket holds a handful of events, so insertion does the ordering.
     fn open_current(&mut self) {
+        debug_assert!(self.heap.is_empty());
         let b = self.current as usize & (self.head.len() - 1);
         let mut i = std::mem::replace(&mut self.head[b], NONE);
         while i != NONE {
-            let n = self.next[i as usize];
-            self.attach(i as usize, Holder::Heap);
-            i = n;
+            let item = Entry {
+                time: self.time[i as usize],
+                id: self.id[i as usize],
+                grain: i,
+            };
+            i = self.next[i as usize];
+            let mut k = self.heap.len();
+            self.heap.push(item);
+            while k > 0 && item.before(&self.heap[k - 1]) {
+                self.heap[k] = self.heap[k - 1];
+                k -= 1;
+            }
+            self.heap[k] = item;
+        }
+        for (k, e) in self.heap.iter().enumerate() {
+            self.next[e.grain as usize] = k as u32;
         }
     }
 
