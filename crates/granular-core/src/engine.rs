@@ -711,16 +711,35 @@ impl Simulation {
     /// Stores the grains by size class and cell, so that neighbours in space are neighbours in
     /// memory: without it, a gas of 10⁵ grains that has mixed runs several times slower than
     /// one of 10⁴, waiting on memory. Ids, cell lists' order and ties in the queue are kept,
-    /// so the trajectory does not change.
+    /// so the trajectory does not change. Grains in one cell keep their order, as a stable sort
+    /// by (level, cell) would give; counting the grains of each cell does it in O(N + cells).
     fn sort_in_memory(&mut self) {
         self.next_sort = self.counters.events.saturating_add(self.sort_every);
         let n = self.n();
         let grids = &self.levels.grids;
-        let mut old_of_new: Vec<u32> = (0..n as u32).collect();
-        old_of_new.sort_by_key(|&k| {
-            let level = self.level_at(k as usize);
-            (level, grids[level].cell_of(k as usize))
-        });
+        let mut first_of_level = Vec::with_capacity(grids.len());
+        let mut cells = 0;
+        for grid in grids {
+            first_of_level.push(cells);
+            cells += grid.cell_count();
+        }
+        let bin = |k: usize| {
+            let level = self.level_at(k);
+            first_of_level[level] + grids[level].cell_of(k) as usize
+        };
+        let mut start = vec![0u32; cells + 1];
+        for k in 0..n {
+            start[bin(k) + 1] += 1;
+        }
+        for c in 0..cells {
+            start[c + 1] += start[c];
+        }
+        let mut old_of_new = vec![0u32; n];
+        for k in 0..n {
+            let b = bin(k);
+            old_of_new[start[b] as usize] = k as u32;
+            start[b] += 1;
+        }
         let mut new_of_old = vec![0u32; n];
         for (new, &old) in old_of_new.iter().enumerate() {
             new_of_old[old as usize] = new as u32;
