@@ -19,6 +19,9 @@ const NONE: u32 = u32::MAX;
 /// Events per bucket aimed for near the current time.
 const PER_BUCKET: f64 = 4.0;
 
+/// Grains whose times set the bucket width when the calendar is rebuilt.
+const SAMPLE: usize = 1024;
+
 /// The current bucket's heap may grow to this before the calendar is rebuilt with finer buckets.
 const HEAP_LIMIT: usize = 64;
 
@@ -412,18 +415,27 @@ impl EventQueue {
     /// belongs.
     fn rebuild(&mut self) {
         let n = self.time.len();
+        // The width comes from every `stride`-th grain's time (all of them up to SAMPLE
+        // grains): a sample guesses how densely events crowd the near future as well as all
+        // of them do, at a fraction of the selection's cost. Only speed rides on the width.
+        let stride = n.div_ceil(SAMPLE).max(1);
         let mut finite: Vec<f64> = self
             .time
             .iter()
+            .step_by(stride)
             .copied()
             .filter(|t| t.is_finite())
             .collect();
         self.head.fill(NONE);
         self.far = NONE;
         self.heap.clear();
-        if let Some(&earliest) = finite.iter().min_by(|a, b| a.total_cmp(b)) {
-            // The width that puts PER_BUCKET events in each bucket up to the q-th event.
-            let q = (finite.len() / 16).max(1).min(finite.len() - 1);
+        let earliest = self.time.iter().copied().fold(f64::INFINITY, f64::min);
+        if earliest.is_finite() {
+            // The width that puts PER_BUCKET events in each bucket up to the q-th sampled
+            // event, which stands for q·stride of all.
+            let q = (finite.len() / 16)
+                .max(1)
+                .min(finite.len().saturating_sub(1));
             let reach = if q == 0 {
                 0.0
             } else {
@@ -431,7 +443,7 @@ impl EventQueue {
             };
             let floor = earliest.abs().max(1.0) * 1e-12;
             self.width = if reach > 0.0 {
-                (reach * PER_BUCKET / q as f64).max(floor)
+                (reach * PER_BUCKET / (q * stride) as f64).max(floor)
             } else {
                 floor.max(self.width)
             };
