@@ -1,12 +1,15 @@
 //! The event queue: one entry per grain (its earliest predicted event), ordered by (time, id).
 //!
-//! A calendar queue (Brown 1988, with the near-future heap of Paul 2007): time is cut into
+//! A calendar queue (Brown 1988, with the ordered near future of Paul 2007): time is cut into
 //! buckets of equal width, each an unordered doubly linked list of the grains whose next event
-//! falls in it. Only the current bucket is kept ordered, in a small binary heap; events beyond
-//! the last bucket wait in an unordered far list until the calendar is rebuilt. Re-scheduling
-//! a grain is O(1) outside the current bucket, where nearly all new events land, instead of
-//! O(log N) through a heap that outgrows the cache. Bucket numbers grow with time, so every
-//! grain in the heap comes before every grain in a list, and the heap's (time, id) order makes
+//! falls in it. Only the current bucket is kept ordered, in a short array sorted latest first,
+//! so that the earliest event is the last entry; events beyond the last bucket wait in an
+//! unordered far list until the calendar is rebuilt. Re-scheduling a grain is O(1) outside the
+//! current bucket, where nearly all new events land, instead of O(log N) through a heap that
+//! outgrows the cache. The current bucket holds a handful of events, and what leaves it is
+//! nearly always its earliest, taken off the end: a sorted array does that with no sifting
+//! and no index of each grain's place in it. Bucket numbers grow with time, so every grain
+//! in the current bucket comes before every grain in a list, and its (time, id) order makes
 //! the queue pop in exactly the order of any other correct priority queue: ties go by the
 //! grain's id, which keeps runs deterministic however the grains are laid out in memory, and
 //! the bucket width (chosen from the pending times whenever the calendar is rebuilt) never
@@ -22,8 +25,8 @@ const PER_BUCKET: f64 = 4.0;
 /// Grains whose times set the bucket width when the calendar is rebuilt.
 const SAMPLE: usize = 1024;
 
-/// The current bucket's heap may grow to this before the calendar is rebuilt with finer buckets.
-const HEAP_LIMIT: usize = 64;
+/// The current bucket may grow to this before the calendar is rebuilt with finer buckets.
+const NEAR_LIMIT: usize = 64;
 
 #[derive(Debug, Clone, Copy)]
 struct Entry {
@@ -42,7 +45,7 @@ impl Entry {
 /// Where a grain's entry is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Holder {
-    Heap,
+    Near,
     Bucket(usize),
     Far,
 }
@@ -55,20 +58,21 @@ pub struct EventQueue {
     time: Vec<f64>,
     /// Id of each grain, which breaks ties.
     id: Vec<u32>,
-    /// Links of the bucket and far lists; for a grain in the heap, `next` is its heap index.
+    /// Links of the bucket and far lists (unused for a grain in the current bucket).
     next: Vec<u32>,
     prev: Vec<u32>,
     /// First grain of each bucket's list; a power of two of them, used round the calendar.
     head: Vec<u32>,
     far: u32,
-    heap: Vec<Entry>,
+    /// The current bucket's entries, latest first: the earliest event is the last.
+    near: Vec<Entry>,
     width: f64,
-    /// Bucket number (time / width, rounded down) of the heap.
+    /// Bucket number (time / width, rounded down) of the current bucket.
     current: i64,
     /// First bucket number the far list holds.
     horizon: i64,
-    /// Heap size that triggers a rebuild.
-    heap_limit: usize,
+    /// Size of the current bucket that triggers a rebuild.
+    near_limit: usize,
 }
 
 /// What a queue is, stored: the event time and id of each grain. The calendar is rebuilt from
@@ -110,11 +114,11 @@ impl EventQueue {
             prev: vec![NONE; n],
             head: vec![NONE; buckets],
             far: NONE,
-            heap: Vec::new(),
+            near: Vec::new(),
             width: 1.0,
             current: 0,
             horizon: 0,
-            heap_limit: HEAP_LIMIT,
+            near_limit: NEAR_LIMIT,
         };
         q.rebuild();
         q
@@ -136,37 +140,31 @@ impl EventQueue {
             + size_of_val(&self.next[..])
             + size_of_val(&self.prev[..])
             + size_of_val(&self.head[..])
-            + self.heap.capacity() * std::mem::size_of::<Entry>()
+            + self.near.capacity() * std::mem::size_of::<Entry>()
     }
 
     /// The grain with the earliest event, and its time (+∞ when no grain has an event).
     #[inline]
     pub fn peek(&mut self) -> Option<(usize, f64)> {
-        if self.heap.is_empty() && !self.open_next() {
+        if self.near.is_empty() && !self.open_next() {
             return (self.far != NONE).then_some((self.far as usize, f64::INFINITY));
         }
-        let e = self.heap[0];
+        let e = self.near[self.near.len() - 1];
         Some((e.grain as usize, e.time))
     }
 
     /// The grains whose events most likely come next after the earliest, in their order, for
-    /// prefetching: the current heap's next `K` after its root (all within K levels below it),
-    /// made up from the next bucket's list, in list order, where the heap has fewer.
+    /// prefetching: the current bucket's next `K` after its earliest, made up from the next
+    /// bucket's list, in list order, where the current bucket has fewer.
     #[inline]
     pub fn upcoming<const K: usize>(&self) -> [Option<usize>; K] {
-        let mut next: [Option<&Entry>; K] = [None; K];
-        for e in self.heap.iter().take((1 << (K + 1)) - 1).skip(1) {
-            let mut slot = K;
-            while slot > 0 && next[slot - 1].is_none_or(|o| e.before(o)) {
-                slot -= 1;
-            }
-            if slot < K {
-                next.copy_within(slot..K - 1, slot + 1);
-                next[slot] = Some(e);
-            }
+        let mut grains = [None; K];
+        let ahead = self.near.iter().rev().skip(1).take(K);
+        let mut found = 0;
+        for (slot, e) in grains.iter_mut().zip(ahead) {
+            *slot = Some(e.grain as usize);
+            found += 1;
         }
-        let mut grains = next.map(|e| e.map(|e| e.grain as usize));
-        let found = grains.iter().take_while(|g| g.is_some()).count();
         if found < K && self.current + 1 < self.horizon {
             let mut g = self.head[(self.current + 1) as usize & (self.head.len() - 1)];
             for slot in &mut grains[found..] {
@@ -190,8 +188,8 @@ impl EventQueue {
 
     /// Starts loading the links that taking grain `i` off its bucket's list rewrites (those of
     /// the grains before and after it), once [`prefetch`](Self::prefetch) has brought its own.
-    /// For a grain in the heap they are no list neighbours (`next` holds its heap index), and
-    /// the prefetch only loads lines that go unused.
+    /// For a grain in the current bucket its links are stale, and the prefetch only loads
+    /// lines that go unused.
     #[inline]
     pub fn prefetch_neighbours(&self, i: usize) {
         crate::memory::prefetch_element(&self.next, self.prev[i] as usize);
@@ -203,13 +201,13 @@ impl EventQueue {
     /// line.
     #[inline(never)]
     fn open_next(&mut self) -> bool {
-        while self.heap.is_empty() {
+        while self.near.is_empty() {
             if self.current + 1 < self.horizon {
                 self.current += 1;
                 self.open_current();
             } else {
                 self.rebuild();
-                if self.heap.is_empty() {
+                if self.near.is_empty() {
                     return false;
                 }
             }
@@ -240,19 +238,9 @@ impl EventQueue {
         let from = self.holder(old);
         let to = self.holder(t);
         self.time[i] = t;
-        if from == Holder::Heap && to == Holder::Heap {
-            let k = self.next[i] as usize;
-            self.heap[k].time = t;
-            if t < old {
-                self.sift_up(k);
-            } else {
-                self.sift_down(k);
-            }
-            return;
-        }
         self.detach(i, from);
         self.attach(i, to);
-        if self.heap.len() > self.heap_limit {
+        if self.near.len() > self.near_limit {
             self.rebuild();
         }
     }
@@ -316,7 +304,7 @@ impl EventQueue {
         }
         let b = self.bucket(t);
         if b <= self.current {
-            Holder::Heap
+            Holder::Near
         } else if b >= self.horizon {
             Holder::Far
         } else {
@@ -326,17 +314,19 @@ impl EventQueue {
 
     fn detach(&mut self, i: usize, from: Holder) {
         match from {
-            Holder::Heap => {
-                let k = self.next[i] as usize;
-                let last = self.heap.pop().expect("a grain in the heap");
-                if k < self.heap.len() {
-                    self.heap[k] = last;
-                    self.next[last.grain as usize] = k as u32;
-                    if k > 0 && last.before(&self.heap[(k - 1) / 2]) {
-                        self.sift_up(k);
-                    } else {
-                        self.sift_down(k);
-                    }
+            Holder::Near => {
+                // Nearly always the earliest, at the end, which is popped without a call to
+                // move the rest.
+                let from_end = self
+                    .near
+                    .iter()
+                    .rev()
+                    .position(|e| e.grain == i as u32)
+                    .expect("a grain in the current bucket");
+                if from_end == 0 {
+                    self.near.pop();
+                } else {
+                    self.near.remove(self.near.len() - 1 - from_end);
                 }
             }
             Holder::Bucket(_) | Holder::Far => {
@@ -357,15 +347,15 @@ impl EventQueue {
 
     fn attach(&mut self, i: usize, to: Holder) {
         match to {
-            Holder::Heap => {
-                self.heap.push(Entry {
+            Holder::Near => {
+                let item = Entry {
                     time: self.time[i],
                     id: self.id[i],
                     grain: i as u32,
-                });
-                let k = self.heap.len() - 1;
-                self.next[i] = k as u32;
-                self.sift_up(k);
+                };
+                // Latest first: the entries that come after the new one stay in front of it.
+                let k = self.near.partition_point(|e| item.before(e));
+                self.near.insert(k, item);
             }
             Holder::Bucket(_) | Holder::Far => {
                 let first = match to {
@@ -383,11 +373,10 @@ impl EventQueue {
         }
     }
 
-    /// Moves the list of the bucket that has just become current into the heap, which is
-    /// empty: the entries are put in (time, id) order, and an ordered array is a heap, with no
-    /// sifting. A bucket holds a handful of events, so insertion does the ordering.
+    /// Moves the list of the bucket that has just become current into the ordered array, which
+    /// is empty; a bucket holds a handful of events, so insertion does the ordering.
     fn open_current(&mut self) {
-        debug_assert!(self.heap.is_empty());
+        debug_assert!(self.near.is_empty());
         let b = self.current as usize & (self.head.len() - 1);
         let mut i = std::mem::replace(&mut self.head[b], NONE);
         while i != NONE {
@@ -397,22 +386,19 @@ impl EventQueue {
                 grain: i,
             };
             i = self.next[i as usize];
-            let mut k = self.heap.len();
-            self.heap.push(item);
-            while k > 0 && item.before(&self.heap[k - 1]) {
-                self.heap[k] = self.heap[k - 1];
+            let mut k = self.near.len();
+            self.near.push(item);
+            while k > 0 && self.near[k - 1].before(&item) {
+                self.near[k] = self.near[k - 1];
                 k -= 1;
             }
-            self.heap[k] = item;
-        }
-        for (k, e) in self.heap.iter().enumerate() {
-            self.next[e.grain as usize] = k as u32;
+            self.near[k] = item;
         }
     }
 
     /// Lays the calendar out afresh: a bucket width giving a few events per bucket near the
-    /// earliest event, the heap on the earliest event's bucket, and every grain where its time
-    /// belongs.
+    /// earliest event, the current bucket on the earliest event's, and every grain where its
+    /// time belongs.
     fn rebuild(&mut self) {
         let n = self.time.len();
         // The width comes from every `stride`-th grain's time (all of them up to SAMPLE
@@ -428,7 +414,7 @@ impl EventQueue {
             .collect();
         self.head.fill(NONE);
         self.far = NONE;
-        self.heap.clear();
+        self.near.clear();
         let earliest = self.time.iter().copied().fold(f64::INFINITY, f64::min);
         if earliest.is_finite() {
             // The width that puts PER_BUCKET events in each bucket up to the q-th sampled
@@ -451,50 +437,24 @@ impl EventQueue {
         }
         self.horizon = self.current.saturating_add(self.head.len() as i64);
         for i in 0..n {
-            let to = self.holder(self.time[i]);
-            self.attach(i, to);
+            match self.holder(self.time[i]) {
+                Holder::Near => self.near.push(Entry {
+                    time: self.time[i],
+                    id: self.id[i],
+                    grain: i as u32,
+                }),
+                to => self.attach(i, to),
+            }
         }
-        // A heap the width cannot split (many equal times) is kept, at most twice as large.
-        self.heap_limit = HEAP_LIMIT.max(2 * self.heap.len());
-    }
-
-    fn sift_up(&mut self, mut k: usize) {
-        let item = self.heap[k];
-        while k > 0 {
-            let parent = (k - 1) / 2;
-            let p = self.heap[parent];
-            if !item.before(&p) {
-                break;
-            }
-            self.heap[k] = p;
-            self.next[p.grain as usize] = k as u32;
-            k = parent;
-        }
-        self.heap[k] = item;
-        self.next[item.grain as usize] = k as u32;
-    }
-
-    fn sift_down(&mut self, mut k: usize) {
-        let n = self.heap.len();
-        let item = self.heap[k];
-        loop {
-            let mut child = 2 * k + 1;
-            if child >= n {
-                break;
-            }
-            if child + 1 < n && self.heap[child + 1].before(&self.heap[child]) {
-                child += 1;
-            }
-            let c = self.heap[child];
-            if !c.before(&item) {
-                break;
-            }
-            self.heap[k] = c;
-            self.next[c.grain as usize] = k as u32;
-            k = child;
-        }
-        self.heap[k] = item;
-        self.next[item.grain as usize] = k as u32;
+        // Latest first; ids differ, so the order is unique.
+        self.near
+            .sort_unstable_by(|a, b| match b.time.partial_cmp(&a.time) {
+                Some(std::cmp::Ordering::Equal) | None => b.id.cmp(&a.id),
+                Some(order) => order,
+            });
+        // A current bucket the width cannot split (many equal times) is kept, at most twice as
+        // large.
+        self.near_limit = NEAR_LIMIT.max(2 * self.near.len());
     }
 }
 
@@ -655,15 +615,15 @@ mod tests {
         for _ in 0..n - K - 1 {
             let (i, _) = q.peek().unwrap();
             let guess = q.upcoming::<K>();
-            let in_heap = q.heap.len() > K;
+            let in_bucket = q.near.len() > K;
             let mut order: Vec<(f64, usize)> =
-                q.heap.iter().map(|e| (e.time, e.grain as usize)).collect();
+                q.near.iter().map(|e| (e.time, e.grain as usize)).collect();
             order.sort_by(|a, b| a.partial_cmp(b).unwrap());
             for k in guess.iter().flatten() {
                 assert!(*k < n && *k != i);
                 guessed += 1;
             }
-            if in_heap {
+            if in_bucket {
                 let expected: Vec<Option<usize>> =
                     order[1..=K].iter().map(|&(_, g)| Some(g)).collect();
                 assert_eq!(guess.to_vec(), expected);
