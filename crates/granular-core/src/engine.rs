@@ -1816,14 +1816,14 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let lists = self.sim.lists.as_ref().expect("predicting from lists");
         let f = self.sim.grains.flight[i];
         let mut best = NO_EVENT;
-        self.earliest_contact(lists.of(i), &f, &mut best);
+        self.earliest_contact(i, lists.of(i), &f, &mut best);
         self.schedule_listed(i, best);
     }
 
-    /// Grain i's earliest contact with the listed `entries`, kept in `best` where it comes
-    /// before `best` (f: the grain's flight record, brought to now).
+    /// Grain i's earliest contact with the listed `entries` (some of its list), kept in `best`
+    /// where it comes before `best` (f: the grain's flight record, brought to now).
     #[inline(always)]
-    fn earliest_contact(&self, entries: &[u32], f: &Flight, best: &mut Event) {
+    fn earliest_contact(&self, i: usize, entries: &[u32], f: &Flight, best: &mut Event) {
         let partners = Partners::<GRAVITY>::of(self.sim);
         let (p, v, r) = (f.position, f.velocity, f.radius);
         if self.four_wide {
@@ -1831,9 +1831,14 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             // SAFETY: the processor has AVX2, and every listed entry names a grain of this
             // simulation with an image code below 27. A row that sees every neighbour at its
             // own position (three tested rows in four at N = 10 976, nineteen in twenty at
-            // 10⁶: grains away from the faces) is tested without image shifts.
+            // 10⁶: grains away from the faces) is tested without image shifts. A grain whose
+            // centre lies more than a list reach inside every face is such (two in three at
+            // N = 10 976, eleven in twelve at 10⁶), and is known without reading its row.
             unsafe {
-                let tests = if pairs_avx2::all_own_images(entries) {
+                let lists = self.sim.lists.as_ref().expect("predicting from lists");
+                let tests = if lists.sees_no_image(i, self.sim.size)
+                    || pairs_avx2::all_own_images(entries)
+                {
                     pairs_avx2::pair_tests::<GRAVITY, false>
                 } else {
                     pairs_avx2::pair_tests::<GRAVITY, true>
@@ -1937,9 +1942,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if stale {
             best = NO_EVENT;
             let lists = sim.lists.as_ref().expect("rebuilding a list");
-            self.earliest_contact(lists.of(i), &f, &mut best);
+            self.earliest_contact(i, lists.of(i), &f, &mut best);
         } else {
-            self.earliest_contact(&self.candidates[..joined], &f, &mut best);
+            self.earliest_contact(i, &self.candidates[..joined], &f, &mut best);
         }
         self.schedule_listed(i, best);
     }
@@ -2612,6 +2617,36 @@ mod tests {
             }
             assert!(checked > 10_000, "{checked} pairs on course to touch");
             assert_eq!(rebuilt_since > 0, skin > 0.0);
+        }
+    }
+
+    /// A grain whose list centre is more than a reach inside every face lists no neighbour at
+    /// a periodic image, so its pair tests may leave the image shifts out: checked on every
+    /// row at 30 stops of a dense gas, in boxes of 6 and 12 list reaches.
+    #[test]
+    fn a_grain_a_reach_inside_every_face_lists_no_image() {
+        for n in [500, 4000] {
+            let mut sim =
+                Simulation::new(crate::presets::elastic_gas(n, 0.45, 4).unwrap()).unwrap();
+            let size = sim.size;
+            let (mut inside, mut rows) = (0, 0);
+            for _ in 0..30 {
+                sim.advance(f64::INFINITY, 2_000).unwrap();
+                let lists = sim.lists.as_ref().expect("a dense gas runs on lists");
+                for i in 0..n {
+                    rows += 1;
+                    if lists.sees_no_image(i, size) {
+                        inside += 1;
+                        for &e in lists.of(i) {
+                            assert_eq!(crate::neighbours::split(e).1, OWN_IMAGE, "grain {i}");
+                        }
+                    }
+                }
+            }
+            assert!(
+                inside > rows / 5 && inside < rows,
+                "{inside} of {rows} rows inside"
+            );
         }
     }
 

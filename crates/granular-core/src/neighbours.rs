@@ -316,6 +316,23 @@ impl NeighbourLists {
         (mean + 1.5 * mean.sqrt() + 2.0).ceil() as usize
     }
 
+    /// Whether the grain at place i lists every neighbour at its own position, as it does
+    /// when its centre is more than a reach inside every face of the periodic box of `size`:
+    /// every centre lies in the box, so a neighbour's image within reach of it would lie
+    /// inside the box too, which no image of a grain in the box does. False says nothing:
+    /// a grain nearer a face may still list no image.
+    #[inline(always)]
+    pub fn sees_no_image(&self, i: usize, size: DVec3) -> bool {
+        let c = self.centre[i];
+        let inner = size - self.reach;
+        c.x > self.reach
+            && c.y > self.reach
+            && c.z > self.reach
+            && c.x < inner.x
+            && c.y < inner.y
+            && c.z < inner.z
+    }
+
     /// Starts loading the row of the grain at place i.
     #[inline]
     pub fn prefetch_row(&self, i: usize) {
