@@ -67,6 +67,9 @@ pub struct EventQueue {
     /// The current bucket's entries, latest first: the earliest event is the last.
     near: Vec<Entry>,
     width: f64,
+    /// 1 / width: a bucket number is then a multiplication, quicker than a division, on the
+    /// path of every re-scheduling.
+    per_width: f64,
     /// Bucket number (time / width, rounded down) of the current bucket.
     current: i64,
     /// First bucket number the far list holds.
@@ -116,6 +119,7 @@ impl EventQueue {
             far: NONE,
             near: Vec::new(),
             width: 1.0,
+            per_width: 1.0,
             current: 0,
             horizon: 0,
             near_limit: NEAR_LIMIT,
@@ -294,7 +298,7 @@ impl EventQueue {
     fn bucket(&self, t: f64) -> i64 {
         // Rounds towards zero and saturates far beyond any horizon: monotone in t, which is
         // all the order needs (floor would be a library call on baseline x86-64).
-        (t / self.width) as i64
+        (t * self.per_width) as i64
     }
 
     #[inline]
@@ -433,6 +437,7 @@ impl EventQueue {
             } else {
                 floor.max(self.width)
             };
+            self.per_width = 1.0 / self.width;
             self.current = self.bucket(earliest);
         }
         self.horizon = self.current.saturating_add(self.head.len() as i64);
