@@ -42,6 +42,16 @@ impl Entry {
     }
 }
 
+/// The order of the current bucket's array: later (time, id) first, as [`Entry::before`]
+/// compares them.
+#[inline]
+fn latest_first(a: &Entry, b: &Entry) -> std::cmp::Ordering {
+    match b.time.partial_cmp(&a.time) {
+        Some(std::cmp::Ordering::Equal) | None => b.id.cmp(&a.id),
+        Some(order) => order,
+    }
+}
+
 /// Where a grain's entry is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Holder {
@@ -64,7 +74,8 @@ pub struct EventQueue {
     /// First grain of each bucket's list; a power of two of them, used round the calendar.
     head: Vec<u32>,
     far: u32,
-    /// The current bucket's entries, latest first: the earliest event is the last.
+    /// The current bucket's entries, latest first: the earliest event is the last, and never a
+    /// tombstone (an entry of grain `NONE`, left where a grain was taken off before its turn).
     near: Vec<Entry>,
     width: f64,
     /// 1 / width: a bucket number is then a multiplication, quicker than a division, on the
@@ -163,7 +174,13 @@ impl EventQueue {
     #[inline]
     pub fn upcoming<const K: usize>(&self) -> [Option<usize>; K] {
         let mut grains = [None; K];
-        let ahead = self.near.iter().rev().skip(1).take(K);
+        let ahead = self
+            .near
+            .iter()
+            .rev()
+            .skip(1)
+            .filter(|e| e.grain != NONE)
+            .take(K);
         let mut found = 0;
         for (slot, e) in grains.iter_mut().zip(ahead) {
             *slot = Some(e.grain as usize);
@@ -242,7 +259,7 @@ impl EventQueue {
         let from = self.holder(old);
         let to = self.holder(t);
         self.time[i] = t;
-        self.detach(i, from);
+        self.detach(i, old, from);
         self.attach(i, to);
         if self.near.len() > self.near_limit {
             self.rebuild();
@@ -316,21 +333,30 @@ impl EventQueue {
         }
     }
 
-    fn detach(&mut self, i: usize, from: Holder) {
+    /// Takes grain `i`, queued at time `old`, off `from`.
+    fn detach(&mut self, i: usize, old: f64, from: Holder) {
         match from {
             Holder::Near => {
-                // Nearly always the earliest, at the end, which is popped without a call to
-                // move the rest.
-                let from_end = self
-                    .near
-                    .iter()
-                    .rev()
-                    .position(|e| e.grain == i as u32)
-                    .expect("a grain in the current bucket");
-                if from_end == 0 {
+                let last = self.near.len() - 1;
+                if self.near[last].grain == i as u32 {
+                    // Nearly always: the earliest, popped off the end.
                     self.near.pop();
                 } else {
-                    self.near.remove(self.near.len() - 1 - from_end);
+                    // Found by its (time, id) in O(log k) and left in place as a tombstone, so
+                    // that a bucket of many equal times (a symmetric start) costs no more per
+                    // event than a small one. Only this grain's own tombstones share its
+                    // (time, id), and an entry goes in before those.
+                    let key = Entry {
+                        time: old,
+                        id: self.id[i],
+                        grain: i as u32,
+                    };
+                    let k = self.near.partition_point(|e| key.before(e));
+                    debug_assert_eq!(self.near[k].grain, i as u32);
+                    self.near[k].grain = NONE;
+                }
+                while self.near.last().is_some_and(|e| e.grain == NONE) {
+                    self.near.pop();
                 }
             }
             Holder::Bucket(_) | Holder::Far => {
@@ -378,7 +404,8 @@ impl EventQueue {
     }
 
     /// Moves the list of the bucket that has just become current into the ordered array, which
-    /// is empty; a bucket holds a handful of events, so insertion does the ordering.
+    /// is empty. A bucket holds a handful of events, but one the width cannot split may hold
+    /// thousands, so a sort in O(k log k) orders them, not insertion.
     fn open_current(&mut self) {
         debug_assert!(self.near.is_empty());
         let b = self.current as usize & (self.head.len() - 1);
@@ -390,14 +417,9 @@ impl EventQueue {
                 grain: i,
             };
             i = self.next[i as usize];
-            let mut k = self.near.len();
             self.near.push(item);
-            while k > 0 && self.near[k - 1].before(&item) {
-                self.near[k] = self.near[k - 1];
-                k -= 1;
-            }
-            self.near[k] = item;
         }
+        self.near.sort_unstable_by(latest_first);
     }
 
     /// Lays the calendar out afresh: a bucket width giving a few events per bucket near the
@@ -452,11 +474,7 @@ impl EventQueue {
             }
         }
         // Latest first; ids differ, so the order is unique.
-        self.near
-            .sort_unstable_by(|a, b| match b.time.partial_cmp(&a.time) {
-                Some(std::cmp::Ordering::Equal) | None => b.id.cmp(&a.id),
-                Some(order) => order,
-            });
+        self.near.sort_unstable_by(latest_first);
         // A current bucket the width cannot split (many equal times) is kept, at most twice as
         // large.
         self.near_limit = NEAR_LIMIT.max(2 * self.near.len());
@@ -588,6 +606,44 @@ mod tests {
         assert!(now > 0.0);
     }
 
+    /// A symmetric start puts thousands of grains at one time, which no bucket width splits:
+    /// grains taken off the middle of that bucket (partners of the earliest, now and then put
+    /// back at the very same time) leave tombstones, and the pops stay an ordered set's.
+    #[test]
+    fn a_bucket_of_equal_times_pops_in_order_with_grains_taken_from_its_middle() {
+        let n = 3000;
+        let mut rng = Rng::new(5);
+        let mut q = EventQueue::new(n);
+        let mut set: BTreeSet<(u64, usize)> = BTreeSet::new();
+        let mut time_of = vec![1.0f64; n];
+        for i in 0..n {
+            q.schedule(i, 1.0);
+            set.insert((1.0f64.to_bits(), i));
+        }
+        let mut first = set.first().copied();
+        let mut reschedule = |q: &mut EventQueue, time_of: &mut [f64], i: usize, t: f64| {
+            set.remove(&(time_of[i].to_bits(), i));
+            set.insert((t.to_bits(), i));
+            time_of[i] = t;
+            q.schedule(i, t);
+            set.first().copied()
+        };
+        for step in 0..2 * n {
+            let (i, t) = q.peek().unwrap();
+            assert_eq!(Some((t.to_bits(), i)), first, "step {step}");
+            first = reschedule(&mut q, &mut time_of, i, t + 1.0 + rng.uniform());
+            let partner = (rng.uniform() * n as f64) as usize % n;
+            if partner != i {
+                let later = if rng.uniform() < 0.2 {
+                    time_of[partner]
+                } else {
+                    t + 1.0 + rng.uniform()
+                };
+                first = reschedule(&mut q, &mut time_of, partner, later);
+            }
+        }
+    }
+
     #[test]
     fn a_stored_queue_reads_back_in_the_same_order() {
         let mut q = EventQueue::new(50);
@@ -620,9 +676,13 @@ mod tests {
         for _ in 0..n - K - 1 {
             let (i, _) = q.peek().unwrap();
             let guess = q.upcoming::<K>();
-            let in_bucket = q.near.len() > K;
-            let mut order: Vec<(f64, usize)> =
-                q.near.iter().map(|e| (e.time, e.grain as usize)).collect();
+            let mut order: Vec<(f64, usize)> = q
+                .near
+                .iter()
+                .filter(|e| e.grain != NONE)
+                .map(|e| (e.time, e.grain as usize))
+                .collect();
+            let in_bucket = order.len() > K;
             order.sort_by(|a, b| a.partial_cmp(b).unwrap());
             for k in guess.iter().flatten() {
                 assert!(*k < n && *k != i);
