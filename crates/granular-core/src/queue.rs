@@ -42,13 +42,15 @@ impl Entry {
     }
 }
 
-/// The order of the current bucket's array: later (time, id) first, as [`Entry::before`]
-/// compares them.
+/// The order of the current bucket's array: [`Entry::before`]'s, latest first.
 #[inline]
 fn latest_first(a: &Entry, b: &Entry) -> std::cmp::Ordering {
-    match b.time.partial_cmp(&a.time) {
-        Some(std::cmp::Ordering::Equal) | None => b.id.cmp(&a.id),
-        Some(order) => order,
+    if b.before(a) {
+        std::cmp::Ordering::Less
+    } else if a.before(b) {
+        std::cmp::Ordering::Greater
+    } else {
+        std::cmp::Ordering::Equal
     }
 }
 
@@ -62,7 +64,7 @@ enum Holder {
 
 /// A queue of the grains' next events, by where each grain is stored.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(into = "Pending", from = "Pending")]
+#[serde(into = "Pending", try_from = "Pending")]
 pub struct EventQueue {
     /// Event time of each grain.
     time: Vec<f64>,
@@ -106,9 +108,24 @@ impl From<EventQueue> for Pending {
     }
 }
 
-impl From<Pending> for EventQueue {
-    fn from(p: Pending) -> EventQueue {
-        EventQueue::with_times(p.time, p.id)
+/// A stored queue is laid out only if it can be: a time and an id for each grain, and no
+/// time that is not a number (which no order holds), so that a damaged file is refused by
+/// name instead of breaking the calendar as it is rebuilt.
+impl TryFrom<Pending> for EventQueue {
+    type Error = String;
+
+    fn try_from(p: Pending) -> Result<EventQueue, String> {
+        if p.time.len() != p.id.len() {
+            return Err(format!(
+                "the event queue holds {} times and {} ids",
+                p.time.len(),
+                p.id.len()
+            ));
+        }
+        if let Some(i) = p.time.iter().position(|t| t.is_nan()) {
+            return Err(format!("the event queue's time {i} is not a number"));
+        }
+        Ok(EventQueue::with_times(p.time, p.id))
     }
 }
 
@@ -658,6 +675,23 @@ mod tests {
             q.schedule(i, f64::INFINITY);
             copy.schedule(i, f64::INFINITY);
         }
+    }
+
+    /// A stored queue with a time but no id for a grain, or a time that is not a number, is
+    /// refused as it is read, not laid out into a calendar that breaks.
+    #[test]
+    fn a_stored_queue_that_does_not_fit_together_is_refused() {
+        let short = serde_json::from_str::<EventQueue>(r#"{"time": [1.0, 2.0], "id": [0]}"#);
+        let message = short.expect_err("refused").to_string();
+        assert!(message.contains("2 times and 1 ids"), "{message}");
+        let nan = EventQueue::try_from(Pending {
+            time: vec![1.0, f64::NAN],
+            id: vec![0, 1],
+        });
+        assert_eq!(
+            nan.err().as_deref(),
+            Some("the event queue's time 1 is not a number")
+        );
     }
 
     /// The prefetch guesses are always grains of the queue, and whenever the current bucket

@@ -119,7 +119,7 @@ impl Simulation {
                 if self.levels.grids.len() > 1 { n } else { 0 },
             ),
             ("events", self.events.len(), n),
-            ("ids by place", self.queue.len(), n),
+            ("ids by place", self.queue.ids().len(), n),
             ("places by id", self.place_of.len(), n),
             (
                 "grains in the kick order",
