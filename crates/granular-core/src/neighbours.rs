@@ -454,9 +454,28 @@ pub unsafe fn keep_within_reach(
     );
     let reach2 = _mm256_set1_pd(reach * reach);
     let (place_mask, self_entry) = (_mm_set1_epi32(PLACE_MASK as i32), _mm_set1_epi32(i as i32));
-    let three = _mm_set1_epi32(3);
     let len = near.len();
     let out = near.as_mut_ptr();
+    // Entry e's image of its grain's centre, (x, y) and z: the sums `centre[j] + shift` of
+    // the scalar test. Two loads and two additions each, where a gather of each coordinate
+    // of four entries costs more than their loads on every processor, and on some (AMD's)
+    // several times more.
+    let seen = |e: u32| {
+        let (j, code) = (
+            3 * (e & PLACE_MASK) as usize,
+            3 * (e >> PLACE_BITS) as usize,
+        );
+        // SAFETY: the caller's entries name grains of `centre` and images of `shift`.
+        unsafe {
+            (
+                _mm_add_pd(_mm_loadu_pd(centres.add(j)), _mm_loadu_pd(shifts.add(code))),
+                _mm_add_sd(
+                    _mm_load_sd(centres.add(j + 2)),
+                    _mm_load_sd(shifts.add(code + 2)),
+                ),
+            )
+        }
+    };
     let mut kept = 0;
     let mut k = 0;
     while k + 4 <= len {
@@ -464,19 +483,21 @@ pub unsafe fn keep_within_reach(
         unsafe {
             let entries = _mm_loadu_si128(out.add(k) as *const __m128i);
             let place = _mm_and_si128(entries, place_mask);
-            let code = _mm_srli_epi32::<{ PLACE_BITS as i32 }>(entries);
-            let (at, by) = (_mm_mullo_epi32(place, three), _mm_mullo_epi32(code, three));
-            let x = _mm256_add_pd(
-                _mm256_i32gather_pd::<8>(centres, at),
-                _mm256_i32gather_pd::<8>(shifts, by),
+            let ((xy0, z0), (xy1, z1), (xy2, z2), (xy3, z3)) = (
+                seen(*out.add(k)),
+                seen(*out.add(k + 1)),
+                seen(*out.add(k + 2)),
+                seen(*out.add(k + 3)),
             );
-            let y = _mm256_add_pd(
-                _mm256_i32gather_pd::<8>(centres.add(1), at),
-                _mm256_i32gather_pd::<8>(shifts.add(1), by),
-            );
-            let z = _mm256_add_pd(
-                _mm256_i32gather_pd::<8>(centres.add(2), at),
-                _mm256_i32gather_pd::<8>(shifts.add(2), by),
+            // Lanes 0 and 2 in one register, 1 and 3 in the other, so that unpacking them
+            // puts x and y of the four entries in their order.
+            let even = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy0), xy2);
+            let odd = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy1), xy3);
+            let x = _mm256_unpacklo_pd(even, odd);
+            let y = _mm256_unpackhi_pd(even, odd);
+            let z = _mm256_insertf128_pd::<1>(
+                _mm256_castpd128_pd256(_mm_unpacklo_pd(z0, z1)),
+                _mm_unpacklo_pd(z2, z3),
             );
             let (dx, dy, dz) = (
                 _mm256_sub_pd(cx, x),

@@ -102,16 +102,24 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
         }
         let (x0, y0, z0, t) = transposed!(0);
         let (wx, wy, mut wz, radius) = transposed!(4);
-        let image = _mm256_set_epi64x(
-            code[3] as i64 * 3,
-            code[2] as i64 * 3,
-            code[1] as i64 * 3,
-            code[0] as i64 * 3,
-        );
+        // The entries' image shifts, one vector per axis: each shift's (x, y) and z loaded
+        // and the four transposed, where a gather of each axis costs more than the loads.
         macro_rules! shifted {
-            ($axis:expr) => {
-                _mm256_i64gather_pd::<8>(shifts, _mm256_add_epi64(image, _mm256_set1_epi64x($axis)))
-            };
+            () => {{
+                let at = |k: usize| shifts.add(3 * code[k]);
+                let xy = |k: usize| _mm_loadu_pd(at(k));
+                let z = |k: usize| _mm_load_sd(at(k).add(2));
+                let even = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(0)), xy(2));
+                let odd = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(1)), xy(3));
+                (
+                    _mm256_unpacklo_pd(even, odd),
+                    _mm256_unpackhi_pd(even, odd),
+                    _mm256_insertf128_pd::<1>(
+                        _mm256_castpd128_pd256(_mm_unpacklo_pd(z(0), z(1))),
+                        _mm_unpacklo_pd(z(2), z(3)),
+                    ),
+                )
+            }};
         }
         // The partners now: position + velocity·(now − t), and under gravity its fall.
         let age = _mm256_sub_pd(now4, t);
@@ -124,10 +132,11 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
             wz = _mm256_sub_pd(wz, _mm256_mul_pd(g, age));
         }
         let (drx, dry, drz) = if SHIFTED {
+            let (sx, sy, sz) = shifted!();
             (
-                _mm256_sub_pd(px, _mm256_add_pd(qx, shifted!(0))),
-                _mm256_sub_pd(py, _mm256_add_pd(qy, shifted!(1))),
-                _mm256_sub_pd(pz, _mm256_add_pd(qz, shifted!(2))),
+                _mm256_sub_pd(px, _mm256_add_pd(qx, sx)),
+                _mm256_sub_pd(py, _mm256_add_pd(qy, sy)),
+                _mm256_sub_pd(pz, _mm256_add_pd(qz, sz)),
             )
         } else {
             (
