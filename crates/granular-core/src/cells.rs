@@ -637,6 +637,16 @@ impl Grid {
         }
     }
 
+    /// Whether none of the 27 cells around the cell with coordinates `k` lies across a periodic
+    /// face, so that every grain in them is seen at its own position.
+    #[inline]
+    pub fn sees_no_image_around(&self, k: [usize; 3]) -> bool {
+        self.axes
+            .iter()
+            .zip(k)
+            .all(|(axis, k)| !axis.periodic || (k > 0 && k + 1 < axis.count))
+    }
+
     /// Starts loading which cell grain `i` is in.
     #[inline]
     pub fn prefetch_cell_of(&self, i: usize) {

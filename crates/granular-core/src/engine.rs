@@ -1905,17 +1905,16 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if self.four_wide {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2, and every gathered entry names a grain of this
-            // simulation with an image code below 27.
+            // simulation with an image code below 27, its own image where no cell of the 27
+            // lies across a face.
             unsafe {
                 let len = grid.gather_slots_around(k, near);
-                let kept = crate::neighbours::keep_within_reach(
-                    &mut near[..len],
-                    centre,
-                    &self.image_shift,
-                    p,
-                    reach,
-                    i,
-                );
+                let (near, shift) = (&mut near[..len], &self.image_shift);
+                let kept = if grid.sees_no_image_around(k) {
+                    crate::neighbours::keep_within_reach::<false>(near, centre, shift, p, reach, i)
+                } else {
+                    crate::neighbours::keep_within_reach::<true>(near, centre, shift, p, reach, i)
+                };
                 joined = lists.replace_avx2(i, &mut near[..kept], &mut self.old_row);
             }
             #[cfg(not(target_arch = "x86_64"))]

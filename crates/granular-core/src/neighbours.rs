@@ -407,14 +407,15 @@ pub fn within_reach(centre: &[DVec3], j: usize, shift: DVec3, c: DVec3, reach: f
 /// seen at) that do not name grain `i` and are [`within_reach`] of `c`, moving them to the
 /// front; returns how many were kept. Four entries at a time, each lane doing the scalar
 /// test's arithmetic in its order (no fused multiply-add), so the list is bit for bit the
-/// scalar one's. Adding a zero shift for an entry at its own image changes no square distance.
+/// scalar one's. Without `SHIFTED` every entry must be at its own image, and no shift is read:
+/// adding a zero shift changes no square distance.
 ///
 /// # Safety
 /// The processor must support AVX2, and every entry must name a grain of `centre` with an
 /// image code below 32.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-pub unsafe fn keep_within_reach(
+pub unsafe fn keep_within_reach<const SHIFTED: bool>(
     near: &mut [u32],
     centre: &[DVec3],
     shift: &[DVec3; 32],
@@ -467,13 +468,18 @@ pub unsafe fn keep_within_reach(
         );
         // SAFETY: the caller's entries name grains of `centre` and images of `shift`.
         unsafe {
-            (
-                _mm_add_pd(_mm_loadu_pd(centres.add(j)), _mm_loadu_pd(shifts.add(code))),
-                _mm_add_sd(
-                    _mm_load_sd(centres.add(j + 2)),
-                    _mm_load_sd(shifts.add(code + 2)),
-                ),
-            )
+            let (xy, z) = (
+                _mm_loadu_pd(centres.add(j)),
+                _mm_load_sd(centres.add(j + 2)),
+            );
+            if SHIFTED {
+                (
+                    _mm_add_pd(xy, _mm_loadu_pd(shifts.add(code))),
+                    _mm_add_sd(z, _mm_load_sd(shifts.add(code + 2))),
+                )
+            } else {
+                (xy, z)
+            }
         }
     };
     let mut kept = 0;
@@ -596,9 +602,24 @@ mod tests {
                 .collect();
             let mut wide = near.clone();
             // SAFETY: the processor has AVX2; entries name grains of `centre`, codes < 27.
-            let kept = unsafe { keep_within_reach(&mut wide, &centre, &shift, c, reach, i) };
+            let kept =
+                unsafe { keep_within_reach::<true>(&mut wide, &centre, &shift, c, reach, i) };
             assert_eq!(&wide[..kept], &scalar[..], "trial {trial}");
             kept_any += kept;
+            // The same grains all at their own images, with no shift read.
+            let own: Vec<u32> = near.iter().map(|&e| entry(split(e).0, OWN_IMAGE)).collect();
+            let scalar: Vec<u32> = own
+                .iter()
+                .copied()
+                .filter(|&e| {
+                    split(e).0 != i && within_reach(&centre, split(e).0, DVec3::ZERO, c, reach)
+                })
+                .collect();
+            let mut wide = own.clone();
+            // SAFETY: as above, every entry at its own image.
+            let kept =
+                unsafe { keep_within_reach::<false>(&mut wide, &centre, &shift, c, reach, i) };
+            assert_eq!(&wide[..kept], &scalar[..], "trial {trial}, own images");
         }
         assert!(kept_any > 1000);
     }
