@@ -1376,9 +1376,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     /// next four: in a large scene a grain's neighbours, and its partner's, are a chain of
     /// waits on memory (its records and cell, the cells' heads or its list, their grains), and
     /// a step taken an event ahead has that event's time to arrive. The queue's guess of the
-    /// coming grains is exact within its current bucket, a guess beyond it. A partner waits in
-    /// a bucket's list, and taking it off rewrites its list neighbours' links: those are asked
-    /// for once its own links are in (+1–3% at N = 10⁶).
+    /// coming grains is exact within its current bucket, a guess beyond it.
     #[inline]
     fn prefetch_upcoming(&self) {
         let sim = &*self.sim;
@@ -1400,7 +1398,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             self.prefetch_firsts(k);
             if let Some(j) = partner(k) {
                 self.prefetch_heads(j);
-                sim.queue.prefetch_neighbours(j);
             }
         }
         if let Some(j) = next.and_then(partner) {

@@ -1,23 +1,38 @@
 //! The event queue: one entry per grain (its earliest predicted event), ordered by (time, id).
 //!
 //! A calendar queue (Brown 1988, with the ordered near future of Paul 2007): time is cut into
-//! buckets of equal width, each an unordered doubly linked list of the grains whose next event
-//! falls in it. Only the current bucket is kept ordered, in a short array sorted latest first,
-//! so that the earliest event is the last entry; events beyond the last bucket wait in an
-//! unordered far list until the calendar is rebuilt. Re-scheduling a grain is O(1) outside the
-//! current bucket, where nearly all new events land, instead of O(log N) through a heap that
-//! outgrows the cache. The current bucket holds a handful of events, and what leaves it is
-//! nearly always its earliest, taken off the end: a sorted array does that with no sifting
-//! and no index of each grain's place in it. Bucket numbers grow with time, so every grain
-//! in the current bucket comes before every grain in a list, and its (time, id) order makes
-//! the queue pop in exactly the order of any other correct priority queue: ties go by the
-//! grain's id, which keeps runs deterministic however the grains are laid out in memory, and
-//! the bucket width (chosen from the pending times whenever the calendar is rebuilt) never
-//! changes a trajectory.
+//! buckets of equal width, each an unordered block of the grains whose next event falls in it.
+//! Only the current bucket is kept ordered, in a short array sorted latest first, so that the
+//! earliest event is the last entry; events beyond the last bucket wait in an unordered far
+//! list until the calendar is rebuilt. Re-scheduling a grain is O(1) outside the current
+//! bucket, where nearly all new events land, instead of O(log N) through a heap that outgrows
+//! the cache. The current bucket holds a handful of events, and what leaves it is nearly
+//! always its earliest, taken off the end: a sorted array does that with no sifting and no
+//! index of each grain's place in it. Bucket numbers grow with time, so every grain in the
+//! current bucket comes before every grain in a block, and its (time, id) order makes the
+//! queue pop in exactly the order of any other correct priority queue: ties go by the grain's
+//! id, which keeps runs deterministic however the grains are laid out in memory, and the
+//! bucket width (chosen from the pending times whenever the calendar is rebuilt) never changes
+//! a trajectory.
+//!
+//! A bucket's block names its grains and nothing else: a grain's time is read when its bucket
+//! opens. Adding a grain writes one line, the block, wherever the bucket lies in memory (a
+//! list linked through the grains wrote two, the first grain's and the new one's). A grain
+//! re-scheduled out of a bucket is not taken out: each grain records where its entry is, and
+//! an entry that disagrees has gone stale and is skipped when its bucket opens. Grains are
+//! seldom re-scheduled from a bucket (an event re-schedules the grains it changes, which were
+//! due now), so blocks rarely hold stale entries.
 
 use serde::{Deserialize, Serialize};
 
 const NONE: u32 = u32::MAX;
+
+/// Where a grain's entry is when it is in the current bucket's array (otherwise its bucket's
+/// index, or [`FAR`]).
+const NEAR: u32 = u32::MAX - 1;
+
+/// Where a grain's entry is when it is in the far list.
+const FAR: u32 = u32::MAX - 2;
 
 /// Events per bucket aimed for near the current time.
 const PER_BUCKET: f64 = 4.0;
@@ -27,6 +42,9 @@ const SAMPLE: usize = 1024;
 
 /// The current bucket may grow to this before the calendar is rebuilt with finer buckets.
 const NEAR_LIMIT: usize = 64;
+
+/// Grains a block holds: a block is then 32 bytes, half a cache line.
+const BLOCK_GRAINS: usize = 6;
 
 #[derive(Debug, Clone, Copy)]
 struct Entry {
@@ -54,7 +72,23 @@ fn latest_first(a: &Entry, b: &Entry) -> std::cmp::Ordering {
     }
 }
 
-/// Where a grain's entry is held.
+/// The grains of a bucket, or of the part of it that did not fit into the bucket's own block.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(32))]
+struct Block {
+    len: u32,
+    /// The spilled block that holds the bucket's earlier grains, or NONE.
+    more: u32,
+    grains: [u32; BLOCK_GRAINS],
+}
+
+const EMPTY: Block = Block {
+    len: 0,
+    more: NONE,
+    grains: [NONE; BLOCK_GRAINS],
+};
+
+/// Where a grain's entry belongs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Holder {
     Near,
@@ -70,12 +104,16 @@ pub struct EventQueue {
     time: Vec<f64>,
     /// Id of each grain, which breaks ties.
     id: Vec<u32>,
-    /// Links of the bucket and far lists (unused for a grain in the current bucket).
-    next: Vec<u32>,
-    prev: Vec<u32>,
-    /// First grain of each bucket's list; a power of two of them, used round the calendar.
-    head: Vec<u32>,
-    far: u32,
+    /// Where each grain's entry is: [`NEAR`], [`FAR`] or its bucket's index. Any other entry
+    /// that names the grain is stale.
+    at: Vec<u32>,
+    /// Each bucket's block; a power of two of them, used round the calendar.
+    buckets: Vec<Block>,
+    /// Blocks that filled, chained from their bucket's block; `free` lists those unused.
+    spilled: Vec<Block>,
+    free: Vec<u32>,
+    /// Grains beyond the last bucket (and stale entries, cleared when the calendar is rebuilt).
+    far: Vec<u32>,
     /// The current bucket's entries, latest first: the earliest event is the last, and never a
     /// tombstone (an entry of grain `NONE`, left where a grain was taken off before its turn).
     near: Vec<Entry>,
@@ -137,14 +175,15 @@ impl EventQueue {
 
     fn with_times(time: Vec<f64>, id: Vec<u32>) -> EventQueue {
         let n = time.len();
-        let buckets = (n / 2).max(16).next_power_of_two();
+        let buckets = (n / 4).max(16).next_power_of_two();
         let mut q = EventQueue {
             time,
             id,
-            next: vec![NONE; n],
-            prev: vec![NONE; n],
-            head: vec![NONE; buckets],
-            far: NONE,
+            at: vec![NONE; n],
+            buckets: vec![EMPTY; buckets],
+            spilled: Vec::new(),
+            free: Vec::new(),
+            far: Vec::new(),
             near: Vec::new(),
             width: 1.0,
             per_width: 1.0,
@@ -166,20 +205,23 @@ impl EventQueue {
 
     /// Bytes held by the calendar.
     pub fn bytes(&self) -> usize {
-        use std::mem::size_of_val;
+        use std::mem::{size_of, size_of_val};
         size_of_val(&self.time[..])
             + size_of_val(&self.id[..])
-            + size_of_val(&self.next[..])
-            + size_of_val(&self.prev[..])
-            + size_of_val(&self.head[..])
-            + self.near.capacity() * std::mem::size_of::<Entry>()
+            + size_of_val(&self.at[..])
+            + size_of_val(&self.buckets[..])
+            + self.spilled.capacity() * size_of::<Block>()
+            + self.free.capacity() * size_of::<u32>()
+            + self.far.capacity() * size_of::<u32>()
+            + self.near.capacity() * size_of::<Entry>()
     }
 
     /// The grain with the earliest event, and its time (+∞ when no grain has an event).
     #[inline]
     pub fn peek(&mut self) -> Option<(usize, f64)> {
         if self.near.is_empty() && !self.open_next() {
-            return (self.far != NONE).then_some((self.far as usize, f64::INFINITY));
+            let far = self.far.iter().rev().find(|&&g| self.at[g as usize] == FAR);
+            return far.map(|&g| (g as usize, f64::INFINITY));
         }
         let e = self.near[self.near.len() - 1];
         Some((e.grain as usize, e.time))
@@ -187,7 +229,8 @@ impl EventQueue {
 
     /// The grains whose events most likely come next after the earliest, in their order, for
     /// prefetching: the current bucket's next `K` after its earliest, made up from the next
-    /// bucket's list, in list order, where the current bucket has fewer.
+    /// bucket's block, in its order, where the current bucket has fewer (there a grain may be
+    /// named that has since moved on).
     #[inline]
     pub fn upcoming<const K: usize>(&self) -> [Option<usize>; K] {
         let mut grains = [None; K];
@@ -204,13 +247,10 @@ impl EventQueue {
             found += 1;
         }
         if found < K && self.current + 1 < self.horizon {
-            let mut g = self.head[(self.current + 1) as usize & (self.head.len() - 1)];
-            for slot in &mut grains[found..] {
-                if g == NONE {
-                    break;
-                }
+            let block = &self.buckets[self.index(self.current + 1)];
+            let named = &block.grains[..block.len as usize];
+            for (slot, &g) in grains[found..].iter_mut().zip(named) {
                 *slot = Some(g as usize);
-                g = self.next[g as usize];
             }
         }
         grains
@@ -220,18 +260,7 @@ impl EventQueue {
     #[inline]
     pub fn prefetch(&self, i: usize) {
         crate::memory::prefetch(&self.time[i]);
-        crate::memory::prefetch(&self.next[i]);
-        crate::memory::prefetch(&self.prev[i]);
-    }
-
-    /// Starts loading the links that taking grain `i` off its bucket's list rewrites (those of
-    /// the grains before and after it), once [`prefetch`](Self::prefetch) has brought its own.
-    /// For a grain in the current bucket its links are stale, and the prefetch only loads
-    /// lines that go unused.
-    #[inline]
-    pub fn prefetch_neighbours(&self, i: usize) {
-        crate::memory::prefetch_element(&self.next, self.prev[i] as usize);
-        crate::memory::prefetch_element(&self.prev, self.next[i] as usize);
+        crate::memory::prefetch(&self.at[i]);
     }
 
     /// Opens the next bucket that holds a grain, rebuilding the calendar when the last one is
@@ -273,10 +302,11 @@ impl EventQueue {
     #[inline]
     pub fn schedule(&mut self, i: usize, t: f64) {
         let old = self.time[i];
-        let from = self.holder(old);
         let to = self.holder(t);
         self.time[i] = t;
-        self.detach(i, old, from);
+        if self.at[i] == NEAR {
+            self.take_from_near(i, old);
+        }
         self.attach(i, to);
         if self.near.len() > self.near_limit {
             self.rebuild();
@@ -335,6 +365,12 @@ impl EventQueue {
         (t * self.per_width) as i64
     }
 
+    /// Index of bucket number `b` in the calendar.
+    #[inline]
+    fn index(&self, b: i64) -> usize {
+        b as usize & (self.buckets.len() - 1)
+    }
+
     #[inline]
     fn holder(&self, t: f64) -> Holder {
         if t == f64::INFINITY {
@@ -346,55 +382,41 @@ impl EventQueue {
         } else if b >= self.horizon {
             Holder::Far
         } else {
-            Holder::Bucket(b as usize & (self.head.len() - 1))
+            Holder::Bucket(self.index(b))
         }
     }
 
-    /// Takes grain `i`, queued at time `old`, off `from`.
-    fn detach(&mut self, i: usize, old: f64, from: Holder) {
-        match from {
-            Holder::Near => {
-                let last = self.near.len() - 1;
-                if self.near[last].grain == i as u32 {
-                    // Nearly always: the earliest, popped off the end.
-                    self.near.pop();
-                } else {
-                    // Found by its (time, id) in O(log k) and left in place as a tombstone, so
-                    // that a bucket of many equal times (a symmetric start) costs no more per
-                    // event than a small one. Only this grain's own tombstones share its
-                    // (time, id), and an entry goes in before those.
-                    let key = Entry {
-                        time: old,
-                        id: self.id[i],
-                        grain: i as u32,
-                    };
-                    let k = self.near.partition_point(|e| key.before(e));
-                    debug_assert_eq!(self.near[k].grain, i as u32);
-                    self.near[k].grain = NONE;
-                }
-                while self.near.last().is_some_and(|e| e.grain == NONE) {
-                    self.near.pop();
-                }
-            }
-            Holder::Bucket(_) | Holder::Far => {
-                let (p, n) = (self.prev[i], self.next[i]);
-                if p != NONE {
-                    self.next[p as usize] = n;
-                } else if let Holder::Bucket(b) = from {
-                    self.head[b] = n;
-                } else {
-                    self.far = n;
-                }
-                if n != NONE {
-                    self.prev[n as usize] = p;
-                }
-            }
+    /// Takes grain `i`, queued at time `old` in the current bucket, off its array.
+    fn take_from_near(&mut self, i: usize, old: f64) {
+        let last = self.near.len() - 1;
+        if self.near[last].grain == i as u32 {
+            // Nearly always: the earliest, popped off the end.
+            self.near.pop();
+        } else {
+            // Found by its (time, id) in O(log k) and left in place as a tombstone, so that a
+            // bucket of many equal times (a symmetric start) costs no more per event than a
+            // small one. Only this grain's own tombstones share its (time, id), and an entry
+            // goes in before those.
+            let key = Entry {
+                time: old,
+                id: self.id[i],
+                grain: i as u32,
+            };
+            let k = self.near.partition_point(|e| key.before(e));
+            debug_assert_eq!(self.near[k].grain, i as u32);
+            self.near[k].grain = NONE;
+        }
+        while self.near.last().is_some_and(|e| e.grain == NONE) {
+            self.near.pop();
         }
     }
 
+    /// Puts grain `i` where its time belongs. A grain already entered in that bucket, or in
+    /// the far list, stays entered there.
     fn attach(&mut self, i: usize, to: Holder) {
         match to {
             Holder::Near => {
+                self.at[i] = NEAR;
                 let item = Entry {
                     time: self.time[i],
                     id: self.id[i],
@@ -404,37 +426,69 @@ impl EventQueue {
                 let k = self.near.partition_point(|e| item.before(e));
                 self.near.insert(k, item);
             }
-            Holder::Bucket(_) | Holder::Far => {
-                let first = match to {
-                    Holder::Bucket(b) => &mut self.head[b],
-                    _ => &mut self.far,
-                };
-                let h = *first;
-                *first = i as u32;
-                self.next[i] = h;
-                self.prev[i] = NONE;
-                if h != NONE {
-                    self.prev[h as usize] = i as u32;
+            Holder::Bucket(b) => {
+                if self.at[i] != b as u32 {
+                    self.at[i] = b as u32;
+                    if self.buckets[b].len as usize == BLOCK_GRAINS {
+                        self.spill(b);
+                    }
+                    let block = &mut self.buckets[b];
+                    block.grains[block.len as usize] = i as u32;
+                    block.len += 1;
+                }
+            }
+            Holder::Far => {
+                if self.at[i] != FAR {
+                    self.at[i] = FAR;
+                    self.far.push(i as u32);
                 }
             }
         }
     }
 
-    /// Moves the list of the bucket that has just become current into the ordered array, which
-    /// is empty. A bucket holds a handful of events, but one the width cannot split may hold
-    /// thousands, so a sort in O(k log k) orders them, not insertion.
+    /// Moves the full block of bucket `b` aside, chained from its emptied block.
+    #[cold]
+    #[inline(never)]
+    fn spill(&mut self, b: usize) {
+        let full = self.buckets[b];
+        let k = match self.free.pop() {
+            Some(k) => {
+                self.spilled[k as usize] = full;
+                k
+            }
+            None => {
+                self.spilled.push(full);
+                (self.spilled.len() - 1) as u32
+            }
+        };
+        self.buckets[b] = Block { more: k, ..EMPTY };
+    }
+
+    /// Moves the grains of the bucket that has just become current into the ordered array,
+    /// which is empty, skipping stale entries. A bucket holds a handful of events, but one
+    /// the width cannot split may hold thousands, so a sort in O(k log k) orders them, not
+    /// insertion.
     fn open_current(&mut self) {
         debug_assert!(self.near.is_empty());
-        let b = self.current as usize & (self.head.len() - 1);
-        let mut i = std::mem::replace(&mut self.head[b], NONE);
-        while i != NONE {
-            let item = Entry {
-                time: self.time[i as usize],
-                id: self.id[i as usize],
-                grain: i,
-            };
-            i = self.next[i as usize];
-            self.near.push(item);
+        let b = self.index(self.current);
+        let mut block = std::mem::replace(&mut self.buckets[b], EMPTY);
+        loop {
+            for &g in &block.grains[..block.len as usize] {
+                // A grain named twice (it left the bucket and came back) is taken once.
+                if self.at[g as usize] == b as u32 {
+                    self.at[g as usize] = NEAR;
+                    self.near.push(Entry {
+                        time: self.time[g as usize],
+                        id: self.id[g as usize],
+                        grain: g,
+                    });
+                }
+            }
+            if block.more == NONE {
+                break;
+            }
+            self.free.push(block.more);
+            block = self.spilled[block.more as usize];
         }
         self.near.sort_unstable_by(latest_first);
     }
@@ -455,9 +509,12 @@ impl EventQueue {
             .copied()
             .filter(|t| t.is_finite())
             .collect();
-        self.head.fill(NONE);
-        self.far = NONE;
+        self.buckets.fill(EMPTY);
+        self.spilled.clear();
+        self.free.clear();
+        self.far.clear();
         self.near.clear();
+        self.at.fill(NONE);
         let earliest = self.time.iter().copied().fold(f64::INFINITY, f64::min);
         if earliest.is_finite() {
             // The width that puts PER_BUCKET events in each bucket up to the q-th sampled
@@ -479,17 +536,23 @@ impl EventQueue {
             self.per_width = 1.0 / self.width;
             self.current = self.bucket(earliest);
         }
-        self.horizon = self.current.saturating_add(self.head.len() as i64);
+        self.horizon = self.current.saturating_add(self.buckets.len() as i64);
         for i in 0..n {
             match self.holder(self.time[i]) {
-                Holder::Near => self.near.push(Entry {
-                    time: self.time[i],
-                    id: self.id[i],
-                    grain: i as u32,
-                }),
+                Holder::Near => {
+                    self.at[i] = NEAR;
+                    self.near.push(Entry {
+                        time: self.time[i],
+                        id: self.id[i],
+                        grain: i as u32,
+                    });
+                }
                 to => self.attach(i, to),
             }
         }
+        // The far list grows with stale entries until the next rebuild: room for as many again
+        // as it holds, not what it once held (every grain, at the start).
+        self.far.shrink_to(2 * self.far.len());
         // Latest first; ids differ, so the order is unique.
         self.near.sort_unstable_by(latest_first);
         // A current bucket the width cannot split (many equal times) is kept, at most twice as
@@ -659,6 +722,57 @@ mod tests {
                 first = reschedule(&mut q, &mut time_of, partner, later);
             }
         }
+    }
+
+    /// Entries are not taken out of a bucket's block: a grain that leaves a bucket leaves a
+    /// stale entry, one that comes back is named twice, and a bucket of more grains than a
+    /// block holds spills into chained blocks. Each grain still pops once, in order.
+    #[test]
+    fn a_grain_that_leaves_a_bucket_and_comes_back_pops_once() {
+        // Few enough that the opened bucket, stale entries and all, stays under the size that
+        // rebuilds the calendar (which would clear them).
+        let n = 40;
+        let mut q = EventQueue::new(n);
+        let mut rng = Rng::new(3);
+        // Grain 0 at time 0 sets the current bucket; the rest share a bucket ahead, far more
+        // of them than a block holds.
+        q.schedule(0, 0.0);
+        q.relabel(&(0..n as u32).collect::<Vec<_>>());
+        let mut time: Vec<f64> = (0..n)
+            .map(|i| {
+                if i == 0 {
+                    0.0
+                } else {
+                    5.0 + 1e-3 * rng.uniform()
+                }
+            })
+            .collect();
+        for (i, &t) in time.iter().enumerate().skip(1) {
+            q.schedule(i, t);
+        }
+        let crowded = q.holder(5.0);
+        assert!(matches!(crowded, Holder::Bucket(_)), "{crowded:?}");
+        assert!(q.spilled.len() >= 5);
+        // Some leave for later buckets, some of those come back, some move within it.
+        for i in (1..n).step_by(3) {
+            time[i] = 50.0 + rng.uniform();
+            q.schedule(i, time[i]);
+            if i % 2 == 0 {
+                time[i] = 5.0 + 1e-3 * rng.uniform();
+                q.schedule(i, time[i]);
+            }
+        }
+        for i in (2..n).step_by(7) {
+            time[i] = 5.0 + 1e-3 * rng.uniform();
+            q.schedule(i, time[i]);
+        }
+        let mut expected: Vec<(f64, usize)> = time.iter().copied().zip(0..n).collect();
+        expected.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        for &(t, i) in &expected {
+            assert_eq!(q.peek(), Some((i, t)));
+            q.schedule(i, f64::INFINITY);
+        }
+        assert_eq!(q.peek().map(|(_, t)| t), Some(f64::INFINITY));
     }
 
     #[test]
