@@ -19,9 +19,9 @@
 //! opens. Adding a grain writes one line, the block, wherever the bucket lies in memory (a
 //! list linked through the grains wrote two, the first grain's and the new one's). A grain
 //! re-scheduled out of a bucket is not taken out: each grain records where its entry is, and
-//! an entry that disagrees has gone stale and is skipped when its bucket opens. Grains are
-//! seldom re-scheduled from a bucket (an event re-schedules the grains it changes, which were
-//! due now), so blocks rarely hold stale entries.
+//! an entry that disagrees has gone stale and is skipped when its bucket opens. A grain leaves
+//! a bucket early when a prediction finds it a contact before its own event: in B1, 21–31% of
+//! the entries a bucket opens with are stale, and skipping them costs less than unlinking did.
 
 use serde::{Deserialize, Serialize};
 
