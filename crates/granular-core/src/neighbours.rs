@@ -403,6 +403,48 @@ pub fn within_reach(centre: &[DVec3], j: usize, shift: DVec3, c: DVec3, reach: f
     (c - (centre[j] + shift)).length_squared() < reach * reach
 }
 
+/// The (x, y) and z of the three words at `p` (a `DVec3`), in the low lanes of two registers.
+///
+/// # Safety
+/// `p` must point at three readable words.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) unsafe fn load_point(
+    p: *const f64,
+) -> (std::arch::x86_64::__m128d, std::arch::x86_64::__m128d) {
+    use std::arch::x86_64::*;
+    // SAFETY: as the caller's.
+    unsafe { (_mm_loadu_pd(p), _mm_load_sd(p.add(2))) }
+}
+
+/// Four points as [`load_point`] gives them, one vector per axis, the points in its lanes in
+/// their order: a gather of each axis costs more than the loads on every processor, and on
+/// some (AMD's) several times more.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn transpose_points(
+    points: [(std::arch::x86_64::__m128d, std::arch::x86_64::__m128d); 4],
+) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    let [(xy0, z0), (xy1, z1), (xy2, z2), (xy3, z3)] = points;
+    // Points 0 and 2 in one register, 1 and 3 in the other, so that unpacking them puts x and
+    // y in the points' order.
+    let even = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy0), xy2);
+    let odd = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy1), xy3);
+    [
+        _mm256_unpacklo_pd(even, odd),
+        _mm256_unpackhi_pd(even, odd),
+        _mm256_insertf128_pd::<1>(
+            _mm256_castpd128_pd256(_mm_unpacklo_pd(z0, z1)),
+            _mm_unpacklo_pd(z2, z3),
+        ),
+    ]
+}
+
 /// Keeps, in their order, the entries of `near` (as on a list: a grain and the image it is
 /// seen at) that do not name grain `i` and are [`within_reach`] of `c`, moving them to the
 /// front; returns how many were kept. Four entries at a time, each lane doing the scalar
@@ -457,10 +499,7 @@ pub unsafe fn keep_within_reach<const SHIFTED: bool>(
     let (place_mask, self_entry) = (_mm_set1_epi32(PLACE_MASK as i32), _mm_set1_epi32(i as i32));
     let len = near.len();
     let out = near.as_mut_ptr();
-    // Entry e's image of its grain's centre, (x, y) and z: the sums `centre[j] + shift` of
-    // the scalar test. Two loads and two additions each, where a gather of each coordinate
-    // of four entries costs more than their loads on every processor, and on some (AMD's)
-    // several times more.
+    // Entry e's image of its grain's centre: the sums `centre[j] + shift` of the scalar test.
     let seen = |e: u32| {
         let (j, code) = (
             3 * (e & PLACE_MASK) as usize,
@@ -468,15 +507,10 @@ pub unsafe fn keep_within_reach<const SHIFTED: bool>(
         );
         // SAFETY: the caller's entries name grains of `centre` and images of `shift`.
         unsafe {
-            let (xy, z) = (
-                _mm_loadu_pd(centres.add(j)),
-                _mm_load_sd(centres.add(j + 2)),
-            );
+            let (xy, z) = load_point(centres.add(j));
             if SHIFTED {
-                (
-                    _mm_add_pd(xy, _mm_loadu_pd(shifts.add(code))),
-                    _mm_add_sd(z, _mm_load_sd(shifts.add(code + 2))),
-                )
+                let (sxy, sz) = load_point(shifts.add(code));
+                (_mm_add_pd(xy, sxy), _mm_add_sd(z, sz))
             } else {
                 (xy, z)
             }
@@ -489,22 +523,12 @@ pub unsafe fn keep_within_reach<const SHIFTED: bool>(
         unsafe {
             let entries = _mm_loadu_si128(out.add(k) as *const __m128i);
             let place = _mm_and_si128(entries, place_mask);
-            let ((xy0, z0), (xy1, z1), (xy2, z2), (xy3, z3)) = (
+            let [x, y, z] = transpose_points([
                 seen(*out.add(k)),
                 seen(*out.add(k + 1)),
                 seen(*out.add(k + 2)),
                 seen(*out.add(k + 3)),
-            );
-            // Lanes 0 and 2 in one register, 1 and 3 in the other, so that unpacking them
-            // puts x and y of the four entries in their order.
-            let even = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy0), xy2);
-            let odd = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy1), xy3);
-            let x = _mm256_unpacklo_pd(even, odd);
-            let y = _mm256_unpackhi_pd(even, odd);
-            let z = _mm256_insertf128_pd::<1>(
-                _mm256_castpd128_pd256(_mm_unpacklo_pd(z0, z1)),
-                _mm_unpacklo_pd(z2, z3),
-            );
+            ]);
             let (dx, dy, dz) = (
                 _mm256_sub_pd(cx, x),
                 _mm256_sub_pd(cy, y),

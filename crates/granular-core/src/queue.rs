@@ -386,6 +386,16 @@ impl EventQueue {
         }
     }
 
+    /// Grain `i`'s entry in the current bucket's array, at its queued time.
+    #[inline]
+    fn entry(&self, i: usize) -> Entry {
+        Entry {
+            time: self.time[i],
+            id: self.id[i],
+            grain: i as u32,
+        }
+    }
+
     /// Takes grain `i`, queued at time `old` in the current bucket, off its array.
     fn take_from_near(&mut self, i: usize, old: f64) {
         let last = self.near.len() - 1;
@@ -417,11 +427,7 @@ impl EventQueue {
         match to {
             Holder::Near => {
                 self.at[i] = NEAR;
-                let item = Entry {
-                    time: self.time[i],
-                    id: self.id[i],
-                    grain: i as u32,
-                };
+                let item = self.entry(i);
                 // Latest first: the entries that come after the new one stay in front of it.
                 let k = self.near.partition_point(|e| item.before(e));
                 self.near.insert(k, item);
@@ -477,11 +483,7 @@ impl EventQueue {
                 // A grain named twice (it left the bucket and came back) is taken once.
                 if self.at[g as usize] == b as u32 {
                     self.at[g as usize] = NEAR;
-                    self.near.push(Entry {
-                        time: self.time[g as usize],
-                        id: self.id[g as usize],
-                        grain: g,
-                    });
+                    self.near.push(self.entry(g as usize));
                 }
             }
             if block.more == NONE {
@@ -541,11 +543,7 @@ impl EventQueue {
             match self.holder(self.time[i]) {
                 Holder::Near => {
                     self.at[i] = NEAR;
-                    self.near.push(Entry {
-                        time: self.time[i],
-                        id: self.id[i],
-                        grain: i as u32,
-                    });
+                    self.near.push(self.entry(i));
                 }
                 to => self.attach(i, to),
             }
@@ -737,6 +735,7 @@ mod tests {
         // Grain 0 at time 0 sets the current bucket; the rest share a bucket ahead, far more
         // of them than a block holds.
         q.schedule(0, 0.0);
+        // Relabelling in place rebuilds the calendar, its current bucket now on grain 0's time.
         q.relabel(&(0..n as u32).collect::<Vec<_>>());
         let mut time: Vec<f64> = (0..n)
             .map(|i| {

@@ -16,7 +16,7 @@ use std::mem::offset_of;
 use glam::DVec3;
 
 use super::{Event, Flight, Kind, Partners};
-use crate::neighbours::{split, OWN_IMAGE, PLACE_BITS};
+use crate::neighbours::{load_point, split, transpose_points, OWN_IMAGE, PLACE_BITS};
 
 /// Whether this processor runs the four-wide test (checked once and remembered by std).
 #[inline]
@@ -102,25 +102,6 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
         }
         let (x0, y0, z0, t) = transposed!(0);
         let (wx, wy, mut wz, radius) = transposed!(4);
-        // The entries' image shifts, one vector per axis: each shift's (x, y) and z loaded
-        // and the four transposed, where a gather of each axis costs more than the loads.
-        macro_rules! shifted {
-            () => {{
-                let at = |k: usize| shifts.add(3 * code[k]);
-                let xy = |k: usize| _mm_loadu_pd(at(k));
-                let z = |k: usize| _mm_load_sd(at(k).add(2));
-                let even = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(0)), xy(2));
-                let odd = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(1)), xy(3));
-                (
-                    _mm256_unpacklo_pd(even, odd),
-                    _mm256_unpackhi_pd(even, odd),
-                    _mm256_insertf128_pd::<1>(
-                        _mm256_castpd128_pd256(_mm_unpacklo_pd(z(0), z(1))),
-                        _mm_unpacklo_pd(z(2), z(3)),
-                    ),
-                )
-            }};
-        }
         // The partners now: position + velocity·(now − t), and under gravity its fall.
         let age = _mm256_sub_pd(now4, t);
         let qx = _mm256_add_pd(x0, _mm256_mul_pd(wx, age));
@@ -132,7 +113,8 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
             wz = _mm256_sub_pd(wz, _mm256_mul_pd(g, age));
         }
         let (drx, dry, drz) = if SHIFTED {
-            let (sx, sy, sz) = shifted!();
+            // The entries' image shifts, one vector per axis.
+            let [sx, sy, sz] = transpose_points(code.map(|c| load_point(shifts.add(3 * c))));
             (
                 _mm256_sub_pd(px, _mm256_add_pd(qx, sx)),
                 _mm256_sub_pd(py, _mm256_add_pd(qy, sy)),
