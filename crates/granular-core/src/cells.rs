@@ -65,7 +65,8 @@ impl Axis {
 }
 
 /// Geometry of the grid, and which grains each cell holds: in linked lists (`head`, `next`,
-/// `prev`), or in rows of `room` slots (`count`, `slots`; `room` is 0 while linked).
+/// `prev`), or in rows of `room` slots (`count`, `slots`; `room` is 0 while linked), with the
+/// grains of a full row's cell beyond its room in `overflow`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Grid {
     pub axes: [Axis; 3],
@@ -75,6 +76,10 @@ pub struct Grid {
     room: usize,
     count: Vec<u32>,
     slots: Vec<u32>,
+    /// (cell, grain) of each grain beyond its cell's room: rare, as the room is set for the
+    /// counts a fluid reaches, so a list scanned whole.
+    #[serde(default)]
+    overflow: Vec<(u32, u32)>,
     cell_of: Vec<u32>,
 }
 
@@ -123,6 +128,7 @@ impl Grid {
             room: 0,
             count: Vec::new(),
             slots: Vec::new(),
+            overflow: Vec::new(),
             cell_of: Vec::new(),
         }
     }
@@ -141,7 +147,7 @@ impl Grid {
             &self.slots,
             &self.cell_of,
         ];
-        4 * words.iter().map(|v| v.len()).sum::<usize>()
+        4 * words.iter().map(|v| v.len()).sum::<usize>() + 8 * self.overflow.len()
     }
 
     /// Whether the grains are filed in rows of slots ([`Grid::file_in_slots`]).
@@ -150,10 +156,11 @@ impl Grid {
     }
 
     /// Files the grains in a row of slots per cell instead of linked lists, each row in its
-    /// cell's order of grains, with room for `room` grains (more where a cell already holds
-    /// more). For neighbour lists, whose rebuilds gather all 27 cells around a grain: copying
-    /// rows waits on nothing, where a linked list is a chain of loads from grain to grain,
-    /// and its length, as good as random, is a branch mispredicted about once a cell.
+    /// cell's order of grains, with room for `room` grains (rounded up to a multiple of four;
+    /// the grains of a cell beyond it wait in the overflow). For walks that gather all 27
+    /// cells around a grain (the rebuilds of neighbour lists, the four-wide pair tests):
+    /// copying rows waits on nothing, where a linked list is a chain of loads from grain to
+    /// grain, and its length, as good as random, is a branch mispredicted about once a cell.
     pub fn file_in_slots(&mut self, room: usize) {
         let cells = self.cell_count();
         let mut rows: Vec<Vec<u32>> = vec![Vec::new(); cells];
@@ -164,12 +171,14 @@ impl Grid {
                 j = self.next[j as usize];
             }
         }
-        let fullest = rows.iter().map(Vec::len).max().unwrap_or(0);
-        self.room = room.max(fullest).max(1).next_multiple_of(4);
-        self.count = rows.iter().map(|r| r.len() as u32).collect();
+        self.room = room.max(1).next_multiple_of(4);
+        self.count = vec![0; cells];
         self.slots = vec![NONE; cells * self.room + SLOT_PADDING];
+        self.overflow.clear();
         for (c, row) in rows.iter().enumerate() {
-            self.slots[c * self.room..c * self.room + row.len()].copy_from_slice(row);
+            for &j in row {
+                self.insert(j, c as u32);
+            }
         }
         self.head = Vec::new();
         self.next = Vec::new();
@@ -177,19 +186,38 @@ impl Grid {
     }
 
     /// Room per cell's row for a fluid at `packing_fraction` of grains of diameter `sigma` in
-    /// cells as wide as this grid's: the mean count, three of its Poisson deviations and two
-    /// (a dense fluid's counts stray less than an ideal gas's; a full row makes every row
-    /// longer, so this is about memory, not safety).
-    pub fn slot_room_for(&self, packing_fraction: f64, sigma: f64) -> usize {
+    /// cells as wide as this grid's: the mean count, three of its Poisson deviations and
+    /// `spare` slots more (a dense fluid's counts stray less than an ideal gas's; a full row
+    /// makes every row longer, so this is about memory, not safety).
+    pub fn slot_room_for(&self, packing_fraction: f64, sigma: f64, spare: f64) -> usize {
         let volume: f64 = self.axes.iter().map(|a| a.width).product();
         let mean = 6.0 * packing_fraction / std::f64::consts::PI * volume / sigma.powi(3);
-        (mean + 3.0 * mean.sqrt() + 2.0).ceil() as usize
+        (mean + 3.0 * mean.sqrt() + spare).ceil() as usize
     }
 
-    /// The grains of cell c, when slotted.
+    /// The grains in cell c's row, when slotted (without those in the overflow).
     #[inline(always)]
     fn row(&self, c: usize) -> &[u32] {
         &self.slots[c * self.room..c * self.room + self.count[c] as usize]
+    }
+
+    /// Calls `f` for each grain of cell c of a slotted grid: its row's, then its overflow's.
+    #[inline(always)]
+    fn for_each_slotted_in(&self, c: usize, mut f: impl FnMut(u32)) {
+        self.row(c).iter().for_each(|&j| f(j));
+        if self.count[c] as usize == self.room {
+            self.overflow_of(c).for_each(f);
+        }
+    }
+
+    /// The grains of cell c in the overflow.
+    #[inline]
+    fn overflow_of(&self, c: usize) -> impl Iterator<Item = u32> + '_ {
+        let c = c as u32;
+        self.overflow
+            .iter()
+            .filter(move |&&(cell, _)| cell == c)
+            .map(|&(_, j)| j)
     }
 
     pub fn coords(&self, cell: u32) -> [usize; 3] {
@@ -223,12 +251,13 @@ impl Grid {
     fn insert(&mut self, i: u32, c: u32) {
         self.cell_of[i as usize] = c;
         if self.slotted() {
-            if self.count[c as usize] as usize == self.room {
-                self.widen_slots();
-            }
             let c = c as usize;
-            self.slots[c * self.room + self.count[c] as usize] = i;
-            self.count[c] += 1;
+            if self.count[c] as usize == self.room {
+                self.overflow.push((c as u32, i));
+            } else {
+                self.slots[c * self.room + self.count[c] as usize] = i;
+                self.count[c] += 1;
+            }
             return;
         }
         let h = self.head[c as usize];
@@ -245,11 +274,23 @@ impl Grid {
             let c = self.cell_of[i as usize] as usize;
             let (start, len) = (c * self.room, self.count[c] as usize);
             let row = &mut self.slots[start..start + len];
-            let m = row
-                .iter()
-                .position(|&j| j == i)
-                .expect("a grain is in its cell");
-            crate::rows::remove_at(row, &mut self.count[c], m);
+            if let Some(m) = row.iter().position(|&j| j == i) {
+                crate::rows::remove_at(row, &mut self.count[c], m);
+                // The row has room again: the cell's first grain waiting in the overflow
+                // takes it.
+                let waiting = self
+                    .overflow
+                    .iter()
+                    .position(|&(cell, _)| cell as usize == c);
+                if let Some(w) = waiting {
+                    let (_, j) = self.overflow.remove(w);
+                    self.slots[start + len - 1] = j;
+                    self.count[c] += 1;
+                }
+            } else {
+                let w = self.overflow.iter().position(|&e| e == (c as u32, i));
+                self.overflow.remove(w.expect("a grain is in its cell"));
+            }
             return;
         }
         let (p, n) = (self.prev[i as usize], self.next[i as usize]);
@@ -268,35 +309,16 @@ impl Grid {
         self.insert(i as u32, c);
     }
 
-    /// A quarter again as much room in every cell's row (at least four slots more): a row
-    /// fills only where the counts stray far beyond what the room was set for.
-    #[cold]
-    #[inline(never)]
-    fn widen_slots(&mut self) {
-        let wider = (self.room + (self.room / 4).max(4)).next_multiple_of(4);
-        self.slots = crate::rows::restride(
-            &self.slots,
-            &self.count,
-            self.room,
-            wider,
-            NONE,
-            SLOT_PADDING,
-        );
-        self.room = wider;
-    }
-
     /// Calls `f(j, shift)` for every grain j in the 27 cells around the cell with coordinates
     /// `k` of a slotted grid, in the order of [`Grid::gather_slots_around`].
-    pub fn for_each_slotted_around(&self, k: [usize; 3], mut f: impl FnMut(usize, DVec3)) {
+    fn for_each_slotted_around(&self, k: [usize; 3], mut f: impl FnMut(usize, DVec3)) {
         let [x, y, z] = self.stencil(k);
         for iz in 0..z.len {
             for iy in 0..y.len {
                 let row = z.offset[iz] + y.offset[iy];
                 for ix in 0..x.len {
                     let s = DVec3::new(x.shift[ix], y.shift[iy], z.shift[iz]);
-                    for &j in self.row(row + x.offset[ix]) {
-                        f(j as usize, s);
-                    }
+                    self.for_each_slotted_in(row + x.offset[ix], |j| f(j as usize, s));
                 }
             }
         }
@@ -305,8 +327,8 @@ impl Grid {
     /// Writes into `near[..len]` the entry (the grain and the image it is seen at) of every
     /// grain in the 27 cells around the cell with coordinates `k` of a slotted grid, and
     /// returns `len`: each cell's row is copied whole, eight slots at a time with its image
-    /// code added, and the next row written over what lies past its grains. `near` is only
-    /// lengthened; what lies past `len` is left over.
+    /// code added, and the next row written over what lies past its grains (a full row's
+    /// overflow after it). `near` is only lengthened; what lies past `len` is left over.
     ///
     /// # Safety
     /// The processor must support AVX2, and the grid must be slotted.
@@ -315,8 +337,9 @@ impl Grid {
     pub unsafe fn gather_slots_around(&self, k: [usize; 3], near: &mut Vec<u32>) -> usize {
         use std::arch::x86_64::*;
         let chunks = self.room.div_ceil(8);
-        if near.len() < 27 * self.room + 8 * chunks {
-            near.resize(27 * self.room + 8 * chunks, 0);
+        let most = 27 * self.room + 8 * chunks + self.overflow.len();
+        if near.len() < most {
+            near.resize(most, 0);
         }
         let [x, y, z] = self.stencil(k);
         let (slots, out) = (self.slots.as_ptr(), near.as_mut_ptr());
@@ -336,8 +359,8 @@ impl Grid {
                     let from = slots.wrapping_add(c * self.room) as *const __m256i;
                     let to = out.wrapping_add(len) as *mut __m256i;
                     // SAFETY: the row and the padding past the last one hold `chunks`·8 slots
-                    // from the row's start; `near` has room for 27 full rows and a last row's
-                    // `chunks`·8.
+                    // from the row's start; `near` has room for 27 full rows, a last row's
+                    // `chunks`·8 and the whole overflow.
                     unsafe {
                         let copy = |k: usize| {
                             let grains = _mm256_loadu_si256(from.add(k));
@@ -354,6 +377,13 @@ impl Grid {
                         }
                     }
                     len += self.count[c] as usize;
+                    if self.count[c] as usize == self.room && !self.overflow.is_empty() {
+                        let code = _mm256_extract_epi32::<0>(image) as u32;
+                        for j in self.overflow_of(c) {
+                            near[len] = j | code;
+                            len += 1;
+                        }
+                    }
                 }
             }
         }
@@ -370,6 +400,9 @@ impl Grid {
     /// [`Grid::for_each_neighbour`] of the cell with coordinates `k`.
     #[inline(always)]
     pub fn for_each_neighbour_at(&self, k: [usize; 3], mut f: impl FnMut(usize, DVec3)) {
+        if self.slotted() {
+            return self.for_each_slotted_around(k, f);
+        }
         // The stencil written out rather than taken from `stencil`, which costs this walk, the
         // engine's hottest loop, 0.9% more instructions per event.
         let nx = self.axes[0].count;
@@ -407,6 +440,17 @@ impl Grid {
         }
         let layer = nx * ny;
         let corner = (k[0] - 1) + nx * (k[1] - 1) + layer * (k[2] - 1);
+        if self.slotted() {
+            for dz in 0..3 {
+                for dy in 0..3 {
+                    let row = corner + dz * layer + dy * nx;
+                    for c in row..row + 3 {
+                        self.for_each_slotted_in(c, |j| f(j as usize));
+                    }
+                }
+            }
+            return true;
+        }
         let (head, next) = (self.head.as_slice(), self.next.as_slice());
         for dz in 0..3 {
             for dy in 0..3 {
@@ -609,6 +653,7 @@ impl Grid {
     /// good as random, and would be mispredicted about once every two cells).
     #[inline]
     pub fn for_each_first_around(&self, k: [usize; 3], empty: usize, mut f: impl FnMut(usize)) {
+        debug_assert!(!self.slotted(), "slotted cells are not prefetched for");
         let [x, y, z] = self.stencil(k);
         for iz in 0..z.len {
             for iy in 0..y.len {
@@ -626,6 +671,7 @@ impl Grid {
     /// Starts loading the heads of the 27 cells around the cell with coordinates `k`.
     #[inline]
     pub fn prefetch_heads_around(&self, k: [usize; 3]) {
+        debug_assert!(!self.slotted(), "slotted cells are not prefetched for");
         let [x, y, z] = self.stencil(k);
         for iz in 0..z.len {
             for iy in 0..y.len {
@@ -842,6 +888,17 @@ impl Grid {
                 seen[i] = true;
             }
         }
+        for &(c, j) in &self.overflow {
+            let (c, i) = (c as usize, j as usize);
+            let full = self
+                .count
+                .get(c)
+                .is_some_and(|&len| len as usize == self.room);
+            if !full || i >= n || seen[i] || self.cell_of[i] as usize != c {
+                return Err(format!("the overflow of cell {c} is broken"));
+            }
+            seen[i] = true;
+        }
         match (0..n).find(|&i| seen[i] != member(i)) {
             Some(i) => Err(format!("grain {i} is not in the cells it belongs to")),
             None => Ok(()),
@@ -856,6 +913,9 @@ impl Grid {
                 for j in &mut self.slots[c * self.room..c * self.room + len as usize] {
                     *j = new_of_old[*j as usize];
                 }
+            }
+            for (_, j) in &mut self.overflow {
+                *j = new_of_old[*j as usize];
             }
             let mut cell_of = vec![NONE; new_of_old.len()];
             for (old, &new) in new_of_old.iter().enumerate() {
@@ -973,6 +1033,7 @@ mod tests {
             room: 0,
             count: Vec::new(),
             slots: Vec::new(),
+            overflow: Vec::new(),
             cell_of: Vec::new(),
         };
         let positions: Vec<DVec3> = (0..n)
@@ -1044,10 +1105,11 @@ mod tests {
         assert!(crowded_cells > 10, "{crowded_cells} cells hold four grains");
     }
 
-    /// Slotting keeps each cell's grains in their order; after grains move (rows widening
-    /// where a crowd outgrows them) and are stored in a new order, the grid still holds every
-    /// grain once, in the cell it was moved to, and the eight-wide gathering lists what the
-    /// slotted walk visits, in its order.
+    /// Slotting keeps each cell's grains in their order; after grains move (a crowd
+    /// outgrowing its row into the overflow) and are stored in a new order, the grid still
+    /// holds every grain once, in the cell it was moved to, the slotted walks visit the
+    /// grains the linked ones do, and the eight-wide gathering lists what the slotted walk
+    /// visits, in its order.
     #[test]
     fn slotted_cells_keep_their_grains_and_gather_what_the_walk_visits() {
         let shapes = [
@@ -1083,12 +1145,32 @@ mod tests {
                     grid.move_to(i, c as u32);
                 }
                 assert_eq!(slotted.check(n, |_| true), Ok(()));
+                assert_eq!(slotted.room, room);
                 assert!(
-                    n < 40 || slotted.room > room,
-                    "room {} for {n} grains",
-                    slotted.room
+                    n < 40 || !slotted.overflow.is_empty(),
+                    "no overflow of {n} grains"
                 );
                 assert!((0..n).all(|i| slotted.cell_of(i) == grid.cell_of(i)));
+                // Rows lose grains by swapping in their last one, linked cells take new ones
+                // first: the same grains, in another order.
+                for i in 0..n {
+                    let k = grid.coords(grid.cell_of(i));
+                    let (mut linked, mut rows) = (Vec::new(), Vec::new());
+                    grid.for_each_neighbour_at(k, |j, s| linked.push((j, shift_code(s))));
+                    slotted.for_each_neighbour_at(k, |j, s| rows.push((j, shift_code(s))));
+                    let (mut linked_inside, mut rows_inside) = (Vec::new(), Vec::new());
+                    let inside = grid.for_each_neighbour_inside(k, |j| linked_inside.push(j));
+                    let rows_are_inside =
+                        slotted.for_each_neighbour_inside(k, |j| rows_inside.push(j));
+                    for list in [&mut linked, &mut rows] {
+                        list.sort_unstable();
+                    }
+                    for list in [&mut linked_inside, &mut rows_inside] {
+                        list.sort_unstable();
+                    }
+                    assert_eq!(rows, linked, "grain {i}");
+                    assert_eq!((rows_are_inside, &rows_inside), (inside, &linked_inside));
+                }
                 let new_of_old: Vec<u32> = (0..n as u32).rev().collect();
                 slotted.relabel(&new_of_old);
                 assert_eq!(slotted.check(n, |_| true), Ok(()));

@@ -380,8 +380,12 @@ struct Kicks {
     next: f64,
 }
 
-/// State size from which the engine prefetches (see `Simulation::outgrows_core_cache`).
+/// State size from which the engine prefetches (see `Simulation::prefetches`).
 const PREFETCH_FROM_BYTES: f64 = (4 << 20) as f64;
+
+/// State size (with linked cells) below which cells are slotted (see
+/// `Simulation::file_small_crowded_cells_in_slots`).
+const SLOTTED_BELOW_BYTES: f64 = (8 << 20) as f64;
 
 /// The order in which grains are kicked: a fresh random permutation each round, so every grain
 /// is kicked exactly once per round and the kicks a grain receives over a round sum to an
@@ -636,6 +640,8 @@ impl Simulation {
         }
         if skin > 0.0 {
             sim.build_lists(skin);
+        } else {
+            sim.file_small_crowded_cells_in_slots();
         }
         sim.update_rest_speed();
         sim.plan_next_change();
@@ -643,12 +649,41 @@ impl Simulation {
         Ok(sim)
     }
 
-    /// Whether the evolving state is larger than a core's own cache on current servers (the
-    /// 2–4 MiB of L2), so that looking a grain up is a wait on memory and prefetching pays: at
-    /// 10⁶ grains it gains about a fifth, while in a state that fits it only adds work (about
-    /// a tenth at 10⁴ grains).
-    fn outgrows_core_cache(&self) -> bool {
-        self.bytes_per_grain() * self.n() as f64 >= PREFETCH_FROM_BYTES
+    /// Whether the engine prefetches what coming events will read: where the evolving state is
+    /// larger than a core's own cache on current servers (the 2–4 MiB of L2), so that looking
+    /// a grain up is a wait on memory and prefetching pays (at 10⁶ grains it gains about a
+    /// fifth, while in a state that fits it only adds work, about a tenth at 10⁴ grains), and
+    /// not over slotted cells, whose walk waits on no chain of loads: at 3·10⁴ grains
+    /// prefetching made it a third slower.
+    fn prefetches(&self) -> bool {
+        let slotted_cells = self.lists.is_none() && self.levels.grids[0].slotted();
+        !slotted_cells && self.bytes_per_grain() * self.n() as f64 >= PREFETCH_FROM_BYTES
+    }
+
+    /// Files the cells' grains in rows of slots instead of linked lists where the 27 cells
+    /// around a grain hold enough grains for the branch-free gathering and the state fits a
+    /// last-level cache (up to about 6·10⁴ grains in a gas). There each row of three cells is
+    /// read by a few loads, where the linked cells gather each cell's grains one link at a
+    /// time, and gathers are slow on some processors: on an AMD EPYC, B1 at φ = 0.30 ran 32%
+    /// faster at N = 10 976 and 20–30% at 4·10⁴–5·10⁴, B3 25% faster. At 7·10⁴ and 10⁵
+    /// grains the two ran alike, and at 3·10⁵ the slots were slower, their state being
+    /// larger: the rows' room costs 15–25 bytes a grain more at φ = 0.30, more in a layer's
+    /// tall box of empty cells.
+    fn file_small_crowded_cells_in_slots(&mut self) {
+        let state = self.bytes_per_grain() * self.n() as f64;
+        if self.levels.grids.len() > 1
+            || state >= SLOTTED_BELOW_BYTES
+            || !crowded_neighbourhoods(self)
+        {
+            return;
+        }
+        let grid = &mut self.levels.grids[0];
+        let room = grid.slot_room_for(
+            self.scene.packing_fraction(),
+            self.scene.max_diameter(),
+            0.0,
+        );
+        grid.file_in_slots(room);
     }
 
     /// Every grain's neighbour list of skin `skin` (in largest diameters), centred where it
@@ -682,7 +717,7 @@ impl Simulation {
         }
         self.lists = Some(lists);
         let grid = &mut self.levels.grids[0];
-        let room = grid.slot_room_for(self.scene.packing_fraction(), sigma);
+        let room = grid.slot_room_for(self.scene.packing_fraction(), sigma, 2.0);
         grid.file_in_slots(room);
     }
 
@@ -1269,7 +1304,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let mut until_local = until - self.sim.epoch;
         let mut done = 0u64;
         let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
-        let prefetching = self.sim.outgrows_core_cache();
+        let prefetching = self.sim.prefetches();
         let listed = self.sim.lists.is_some();
         loop {
             if self.sim.counters.events >= self.sim.next_sort {
@@ -1718,7 +1753,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             // SAFETY: the processor has AVX2, i is a grain, and every gathered entry names a
             // grain of this simulation with an image code below 27.
             unsafe {
-                let (len, inside) = if self.crowded {
+                let (len, inside) = if self.crowded && grid.slotted() {
+                    let len = grid.gather_slots_around(k, &mut self.candidates);
+                    (len, grid.sees_no_image_around(k))
+                } else if self.crowded {
                     grid.gather_around(k, &mut self.candidates)
                 } else {
                     let near = &mut self.candidates;
@@ -1918,7 +1956,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             unreachable!("four-wide tests run only on x86-64");
         } else {
             near.clear();
-            grid.for_each_slotted_around(k, |j, shift| {
+            grid.for_each_neighbour_at(k, |j, shift| {
                 if j != i {
                     entry_if_near(near, centre, reach, p, j, Image::Shifted(shift));
                 }
@@ -2543,6 +2581,28 @@ mod tests {
             let event = Event { time: 2.5, kind };
             assert_eq!(PackedEvent::from(event).event(), event);
         }
+    }
+
+    /// Small crowded scenes walk slotted cells and are not prefetched for; a dilute gas and a
+    /// large one keep linked cells, prefetched for once the state outgrows a core's cache.
+    /// Which walk a scene takes changes no trajectory: the fingerprints of
+    /// `tests/trajectory.rs` were taken on linked cells and hold on both.
+    #[test]
+    fn small_crowded_scenes_file_their_cells_in_slots() {
+        use crate::presets::{elastic_gas, heated_gas, vibrated_layer, VibratedLayer};
+        let walk = |scene: Result<Scene>| {
+            let sim = Simulation::new(scene.unwrap()).unwrap();
+            (sim.levels.grids[0].slotted(), sim.prefetches())
+        };
+        assert_eq!(walk(elastic_gas(2000, 0.3, 1)), (true, false));
+        assert_eq!(walk(elastic_gas(40_000, 0.3, 1)), (true, false));
+        assert_eq!(
+            walk(vibrated_layer(&VibratedLayer::default())),
+            (true, false)
+        );
+        assert_eq!(walk(elastic_gas(100_000, 0.3, 1)), (false, true));
+        assert_eq!(walk(heated_gas(2000, 0.0429, 0.5, 1)), (false, false));
+        assert_eq!(walk(heated_gas(40_000, 0.0429, 0.5, 1)), (false, true));
     }
 
     /// Every pair that would touch, if nothing changed, is due to be looked at again by then:

@@ -1,6 +1,7 @@
 //! Tables of rows of fixed room: row r holds `len[r]` entries from `r·room`. Neighbour lists
-//! keep their rows this way, and so do the cells under them ([`Grid::file_in_slots`]), so that
-//! a row is one slice at a known place, with no chain of loads to follow.
+//! keep their rows this way, and so do slotted cells ([`Grid::file_in_slots`]: those under
+//! neighbour lists, and those of small crowded scenes), so that a row is one slice at a known
+//! place, with no chain of loads to follow.
 //!
 //! [`Grid::file_in_slots`]: crate::cells::Grid::file_in_slots
 

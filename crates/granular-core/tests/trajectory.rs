@@ -68,15 +68,20 @@ fn dense_gas_on_neighbour_lists_trajectory_is_unchanged() {
     assert_eq!(hash, DENSE_GAS, "got {hash:#x}");
 }
 
-/// 40 000 grains hold more state than a core's own cache, so the engine prefetches (the next
-/// event's neighbourhood, and in a heated gas the coming kicks'); the fingerprints were taken
-/// before prefetching existed.
+/// 40 000 grains hold more state than a core's own cache. The elastic gas files its cells'
+/// grains in rows of slots, whose walk is not prefetched; the dilute heated gas keeps linked
+/// cells, and the engine prefetches the next events' neighbourhoods and the coming kicks'; so
+/// it does for 10⁵ grains of the elastic gas, whose state outgrows slotting. The fingerprints
+/// of the gases of 40 000 were taken before prefetching existed, that of 10⁵ before the
+/// slotted walk.
 #[test]
 fn gases_larger_than_a_core_cache_keep_their_trajectories() {
     let hash = fingerprint(elastic_gas(40_000, 0.3, 2).unwrap(), 200_000);
     assert_eq!(hash, LARGE_GAS, "got {hash:#x}");
     let hash = fingerprint(heated_gas(40_000, 0.0429, 0.5, 2).unwrap(), 200_000);
     assert_eq!(hash, LARGE_HEATED_GAS, "got {hash:#x}");
+    let hash = fingerprint(elastic_gas(100_000, 0.3, 2).unwrap(), 200_000);
+    assert_eq!(hash, LARGER_GAS, "got {hash:#x}");
 }
 
 /// Sorting grains in memory by cell changes where their state is stored, never the run: with
@@ -123,3 +128,4 @@ const LAYER: u64 = 0xa99c90aa1eece9ca;
 const DENSE_GAS: u64 = 0x6b2ef5b87ca6abc7;
 const LARGE_GAS: u64 = 0x82e6a6961e75461c;
 const LARGE_HEATED_GAS: u64 = 0x7029edf95d544d15;
+const LARGER_GAS: u64 = 0x5491d3c5e0697f84;
