@@ -152,19 +152,21 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
         let a = dot!(dvx, dvy, dvz, dvx, dvy, dvz);
         let disc = _mm256_sub_pd(_mm256_mul_pd(b, b), _mm256_mul_pd(a, c));
         let real = _mm256_cmp_pd::<_CMP_NLT_UQ>(disc, zero);
-        let ahead = _mm256_div_pd(
-            c,
-            _mm256_add_pd(_mm256_xor_pd(b, sign), _mm256_sqrt_pd(disc)),
-        );
-        let dt = _mm256_blendv_pd(ahead, zero, touching);
         let found = _mm256_and_pd(
             _mm256_and_pd(approaching, may_win),
             _mm256_or_pd(touching, real),
         );
         let mut mask = _mm256_movemask_pd(found);
+        // The square root and the division are the slow steps of a test: a group none of
+        // whose lanes can win is left before them.
         if mask == 0 {
             continue;
         }
+        let ahead = _mm256_div_pd(
+            c,
+            _mm256_add_pd(_mm256_xor_pd(b, sign), _mm256_sqrt_pd(disc)),
+        );
+        let dt = _mm256_blendv_pd(ahead, zero, touching);
         let mut t = [0.0f64; 4];
         _mm256_storeu_pd(t.as_mut_ptr(), _mm256_add_pd(now4, dt));
         while mask != 0 {
