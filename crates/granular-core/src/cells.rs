@@ -78,7 +78,6 @@ pub struct Grid {
     slots: Vec<u32>,
     /// (cell, grain) of each grain beyond its cell's room: rare, as the room is set for the
     /// counts a fluid reaches, so a list scanned whole.
-    #[serde(default)]
     overflow: Vec<(u32, u32)>,
     cell_of: Vec<u32>,
 }
@@ -165,6 +164,10 @@ impl Grid {
         let cells = self.cell_count();
         let mut rows: Vec<Vec<u32>> = vec![Vec::new(); cells];
         for (c, row) in rows.iter_mut().enumerate() {
+            if self.slotted() {
+                self.for_each_slotted_in(c, |j| row.push(j));
+                continue;
+            }
             let mut j = self.head[c];
             while j != NONE {
                 row.push(j);
@@ -770,6 +773,7 @@ impl Grid {
     /// may be infinite along bounded axes); `shift` is the periodic image offset to add to j's
     /// position. A periodic range longer than the period visits more than one image of a cell.
     pub fn for_each_in_region(&self, lo: [f64; 3], hi: [f64; 3], mut f: impl FnMut(usize, DVec3)) {
+        debug_assert!(!self.slotted(), "grids of several levels are linked");
         let mut first = [0i64; 3];
         let mut last = [0i64; 3];
         for a in 0..3 {
@@ -1175,6 +1179,12 @@ mod tests {
                 slotted.relabel(&new_of_old);
                 assert_eq!(slotted.check(n, |_| true), Ok(()));
                 assert!((0..n).all(|i| slotted.cell_of(n - 1 - i) == grid.cell_of(i)));
+                // Slotting a slotted grid again, with more room, takes the overflow in.
+                let mut roomier = slotted.clone();
+                roomier.file_in_slots(4 * room);
+                assert_eq!(roomier.check(n, |_| true), Ok(()));
+                assert!(roomier.overflow.len() < slotted.overflow.len() || n < 40);
+                assert!((0..n).all(|i| roomier.cell_of(i) == slotted.cell_of(i)));
                 #[cfg(target_arch = "x86_64")]
                 if is_x86_feature_detected!("avx2") {
                     let mut near = Vec::new();
