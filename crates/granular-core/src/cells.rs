@@ -773,7 +773,6 @@ impl Grid {
     /// may be infinite along bounded axes); `shift` is the periodic image offset to add to j's
     /// position. A periodic range longer than the period visits more than one image of a cell.
     pub fn for_each_in_region(&self, lo: [f64; 3], hi: [f64; 3], mut f: impl FnMut(usize, DVec3)) {
-        debug_assert!(!self.slotted(), "grids of several levels are linked");
         let mut first = [0i64; 3];
         let mut last = [0i64; 3];
         for a in 0..3 {
@@ -786,31 +785,52 @@ impl Grid {
                 last[a] = axis.index(hi[a]) as i64;
             }
         }
-        let wrap = |a: usize, m: i64| -> (usize, f64) {
+        // The region's first cell along each axis and the periods its image is shifted by;
+        // the next cells follow by steps, without a division per cell.
+        let start = |a: usize| -> (usize, i64) {
             let axis = &self.axes[a];
             if axis.periodic {
                 let count = axis.count as i64;
-                let images = m.div_euclid(count);
-                (m.rem_euclid(count) as usize, images as f64 * axis.length)
+                (
+                    first[a].rem_euclid(count) as usize,
+                    first[a].div_euclid(count),
+                )
             } else {
-                (m as usize, 0.0)
+                (first[a] as usize, 0)
             }
         };
-        for mz in first[2]..=last[2] {
-            let (kz, sz) = wrap(2, mz);
-            for my in first[1]..=last[1] {
-                let (ky, sy) = wrap(1, my);
-                for mx in first[0]..=last[0] {
-                    let (kx, sx) = wrap(0, mx);
-                    let c = self.cell_at([kx, ky, kz]);
-                    let s = DVec3::new(sx, sy, sz);
-                    let mut j = self.head[c as usize];
-                    while j != NONE {
-                        f(j as usize, s);
-                        j = self.next[j as usize];
-                    }
-                }
+        let step = |a: usize, (k, images): (usize, i64)| {
+            if k + 1 == self.axes[a].count {
+                (0, images + 1)
+            } else {
+                (k + 1, images)
             }
+        };
+        let shift = |a: usize, images: i64| images as f64 * self.axes[a].length;
+        let (nx, ny) = (self.axes[0].count, self.axes[1].count);
+        let mut at_z = start(2);
+        for _ in first[2]..=last[2] {
+            let mut at_y = start(1);
+            for _ in first[1]..=last[1] {
+                let row = nx * (at_y.0 + ny * at_z.0);
+                let mut at_x = start(0);
+                for _ in first[0]..=last[0] {
+                    let c = row + at_x.0;
+                    let s = DVec3::new(shift(0, at_x.1), shift(1, at_y.1), shift(2, at_z.1));
+                    if self.slotted() {
+                        self.for_each_slotted_in(c, |j| f(j as usize, s));
+                    } else {
+                        let mut j = self.head[c];
+                        while j != NONE {
+                            f(j as usize, s);
+                            j = self.next[j as usize];
+                        }
+                    }
+                    at_x = step(0, at_x);
+                }
+                at_y = step(1, at_y);
+            }
+            at_z = step(2, at_z);
         }
     }
 

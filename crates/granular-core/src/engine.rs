@@ -668,22 +668,19 @@ impl Simulation {
     /// faster at N = 10 976 and 20–30% at 4·10⁴–5·10⁴, B3 25% faster. At 7·10⁴ and 10⁵
     /// grains the two ran alike, and at 3·10⁵ the slots were slower, their state being
     /// larger: the rows' room costs 15–25 bytes a grain more at φ = 0.30, more in a layer's
-    /// tall box of empty cells.
+    /// tall box of empty cells. A mixture's grids are slotted together, each with room for
+    /// cells of its own width.
     fn file_small_crowded_cells_in_slots(&mut self) {
         let state = self.bytes_per_grain() * self.n() as f64;
-        if self.levels.grids.len() > 1
-            || state >= SLOTTED_BELOW_BYTES
-            || !crowded_neighbourhoods(self)
-        {
+        if state >= SLOTTED_BELOW_BYTES || !crowded_neighbourhoods(self) {
             return;
         }
-        let grid = &mut self.levels.grids[0];
-        let room = grid.slot_room_for(
-            self.scene.packing_fraction(),
-            self.scene.max_diameter(),
-            0.0,
-        );
-        grid.file_in_slots(room);
+        let packing_fraction = self.scene.packing_fraction();
+        let levels = &mut self.levels;
+        for (grid, &radius) in levels.grids.iter_mut().zip(&levels.radius) {
+            let room = grid.slot_room_for(packing_fraction, 2.0 * radius, 0.0);
+            grid.file_in_slots(room);
+        }
     }
 
     /// Every grain's neighbour list of skin `skin` (in largest diameters), centred where it
@@ -1800,15 +1797,33 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if sim.levels.grids.len() > 1 {
             let (lo, hi) = grid.bounds(cell);
             for (l, other) in sim.levels.grids.iter().enumerate() {
-                if l != level {
-                    let reach = r + sim.levels.radius[l];
-                    other.for_each_in_region(
-                        lo.map(|x| x - reach),
-                        hi.map(|x| x + reach),
-                        |j, shift| {
-                            partners.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
-                        },
-                    );
+                if l == level {
+                    continue;
+                }
+                let reach = r + sim.levels.radius[l];
+                let (lo, hi) = (lo.map(|x| x - reach), hi.map(|x| x + reach));
+                if self.four_wide {
+                    // A large grain meets hundreds of small ones in its region: gathered, and
+                    // tested four at a time.
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: the processor has AVX2, and every entry names a grain of this
+                    // simulation seen at one period or none along each axis (a region spans
+                    // at most a period: cells and reaches are at most a third of one).
+                    unsafe {
+                        let near = &mut self.candidates;
+                        near.clear();
+                        other.for_each_in_region(lo, hi, |j, shift| {
+                            near.push(entry(j, shift_code(shift)));
+                        });
+                        let tests = pairs_avx2::pair_tests::<GRAVITY, true>;
+                        tests(&partners, &self.image_shift, near, p, v, r, &mut best);
+                    }
+                    #[cfg(not(target_arch = "x86_64"))]
+                    unreachable!("four-wide tests run only on x86-64");
+                } else {
+                    other.for_each_in_region(lo, hi, |j, shift| {
+                        partners.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
+                    });
                 }
             }
         }
@@ -2600,6 +2615,19 @@ mod tests {
             walk(vibrated_layer(&VibratedLayer::default())),
             (true, false)
         );
+        let glass = crate::scene::Species {
+            diameter: 4.0,
+            ..crate::scene::Species::unit()
+        };
+        let mixture = vibrated_layer(&VibratedLayer {
+            ly: 12.0,
+            species: vec![crate::scene::Species::unit(), glass],
+            composition: vec![0.99, 0.01],
+            ..VibratedLayer::default()
+        });
+        let sim = Simulation::new(mixture.unwrap()).unwrap();
+        assert_eq!(sim.levels.grids.len(), 2);
+        assert!(sim.levels.grids.iter().all(Grid::slotted) && !sim.prefetches());
         assert_eq!(walk(elastic_gas(100_000, 0.3, 1)), (false, true));
         assert_eq!(walk(heated_gas(2000, 0.0429, 0.5, 1)), (false, false));
         assert_eq!(walk(heated_gas(40_000, 0.0429, 0.5, 1)), (false, true));

@@ -87,7 +87,8 @@ fn gases_larger_than_a_core_cache_keep_their_trajectories() {
 /// Sorting grains in memory by cell changes where their state is stored, never the run: with
 /// sorts every third of an event per grain, never, or at the default interval, heated gases
 /// (kicks pick grains by id), dense gases on neighbour lists, and a rough layer mixed at size
-/// ratio 4 (two grids) come out bit for bit the same.
+/// ratio 4 (two grids) come out bit for bit the same; and the mixture runs as it did on linked
+/// cells.
 #[test]
 fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
     let glass = Species {
@@ -104,6 +105,7 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
         ..VibratedLayer::default()
     })
     .unwrap();
+    let mixture_of_sizes = mixture.clone();
     // The dense gases run on neighbour lists, whose rows are renamed with the grains.
     for scene in [
         heated_gas(1000, 0.1, 0.5, 3).unwrap(),
@@ -121,6 +123,9 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
             .collect();
         assert!(prints.iter().all(|&p| p == prints[0]), "{prints:x?}");
     }
+    // Taken before the mixture's two grids were slotted.
+    let hash = fingerprint(mixture_of_sizes, 200_000);
+    assert_eq!(hash, MIXTURE, "got {hash:#x}");
 }
 
 const GAS: u64 = 0x365cc19300a90485;
@@ -129,3 +134,4 @@ const DENSE_GAS: u64 = 0x6b2ef5b87ca6abc7;
 const LARGE_GAS: u64 = 0x82e6a6961e75461c;
 const LARGE_HEATED_GAS: u64 = 0x7029edf95d544d15;
 const LARGER_GAS: u64 = 0x5491d3c5e0697f84;
+const MIXTURE: u64 = 0xa3b183fb73ab1725;
