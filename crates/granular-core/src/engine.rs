@@ -1807,8 +1807,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     // tested four at a time.
                     #[cfg(target_arch = "x86_64")]
                     // SAFETY: the processor has AVX2, and every entry names a grain of this
-                    // simulation seen at one period or none along each axis (a region spans
-                    // at most a period: cells and reaches are at most a third of one).
+                    // simulation seen at one period or none along each axis, so with an image
+                    // code below 27: a region reaches at most a largest diameter beyond the
+                    // box, and a period is at least three.
                     unsafe {
                         let near = &mut self.candidates;
                         near.clear();
