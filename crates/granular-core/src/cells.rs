@@ -164,15 +164,7 @@ impl Grid {
         let cells = self.cell_count();
         let mut rows: Vec<Vec<u32>> = vec![Vec::new(); cells];
         for (c, row) in rows.iter_mut().enumerate() {
-            if self.slotted() {
-                self.for_each_slotted_in(c, |j| row.push(j));
-                continue;
-            }
-            let mut j = self.head[c];
-            while j != NONE {
-                row.push(j);
-                j = self.next[j as usize];
-            }
+            self.for_each_in_cell(c, |j| row.push(j));
         }
         self.room = room.max(1).next_multiple_of(4);
         self.count = vec![0; cells];
@@ -210,6 +202,20 @@ impl Grid {
         self.row(c).iter().for_each(|&j| f(j));
         if self.count[c] as usize == self.room {
             self.overflow_of(c).for_each(f);
+        }
+    }
+
+    /// Calls `f` for each grain of cell c, linked or slotted (outside the hot walks, which
+    /// are written out for each).
+    #[inline]
+    fn for_each_in_cell(&self, c: usize, mut f: impl FnMut(u32)) {
+        if self.slotted() {
+            return self.for_each_slotted_in(c, f);
+        }
+        let mut j = self.head[c];
+        while j != NONE {
+            f(j);
+            j = self.next[j as usize];
         }
     }
 
@@ -279,12 +285,15 @@ impl Grid {
             let row = &mut self.slots[start..start + len];
             if let Some(m) = row.iter().position(|&j| j == i) {
                 crate::rows::remove_at(row, &mut self.count[c], m);
-                // The row has room again: the cell's first grain waiting in the overflow
-                // takes it.
-                let waiting = self
-                    .overflow
-                    .iter()
-                    .position(|&(cell, _)| cell as usize == c);
+                // A full row has room again: the cell's first grain waiting in the overflow
+                // (only a full row's cell has any) takes it.
+                let waiting = (len == self.room)
+                    .then(|| {
+                        self.overflow
+                            .iter()
+                            .position(|&(cell, _)| cell as usize == c)
+                    })
+                    .flatten();
                 if let Some(w) = waiting {
                     let (_, j) = self.overflow.remove(w);
                     self.slots[start + len - 1] = j;
@@ -817,15 +826,7 @@ impl Grid {
                 for _ in first[0]..=last[0] {
                     let c = row + at_x.0;
                     let s = DVec3::new(shift(0, at_x.1), shift(1, at_y.1), shift(2, at_z.1));
-                    if self.slotted() {
-                        self.for_each_slotted_in(c, |j| f(j as usize, s));
-                    } else {
-                        let mut j = self.head[c];
-                        while j != NONE {
-                            f(j as usize, s);
-                            j = self.next[j as usize];
-                        }
-                    }
+                    self.for_each_in_cell(c, |j| f(j as usize, s));
                     at_x = step(0, at_x);
                 }
                 at_y = step(1, at_y);
