@@ -412,11 +412,16 @@ def rate_example() -> Path:
     return Path(metadata["target_directory"]) / "release" / "examples" / "rate"
 
 
-def python_rate(path: str, warmup: int, events: int) -> dict:
+def python_rate(path: str, warmup: int, events: int, on_signal: bool = False) -> dict:
     """What the Rust example does, from Python: reads the scene's TOML, runs ``warmup`` events
-    and then ``events`` events timed by perf_counter around ``sim.run``."""
+    and then ``events`` events timed by perf_counter around ``sim.run``. With ``on_signal`` it
+    prints ``ready`` after the warm-up and starts the timed run when a line comes on its standard
+    input, so that several such processes can start their timed runs together."""
     sim = gr.Simulation(gr.Scene.from_toml(Path(path).read_text()))
     sim.run(events=warmup)
+    if on_signal:
+        print("ready", flush=True)
+        sys.stdin.readline()
     before = sim.counters
     start = time.perf_counter()
     sim.run(events=events)
@@ -481,10 +486,13 @@ def replicas(tier: Tier) -> dict:
     equilibrated, then ``tier.replica_rounds`` rounds of ``tier.replica_events`` events each:
     one after another (``sim.run``), then all at once (``gr.run_replicas``). The speed-up is
     the one-after-another time over the all-at-once time; other work only slows a run, so the
-    fastest of each side judges, and the median of the rounds' ratios shows the noise."""
+    fastest of each side judges, and the median of the rounds' ratios shows the noise. Each round
+    also measures what the machine itself gives (``machine_scaling``), so that both are taken in
+    the same minutes of a machine whose load drifts."""
     cores = usable_cpus()
     record = {"scene": "B1", "variant": "φ=0.30", "n": REFERENCE_N, "replicas": cores,
-              "events": tier.replica_events, "sequential_seconds": [], "parallel_seconds": []}
+              "events": tier.replica_events, "sequential_seconds": [], "parallel_seconds": [],
+              "process_alone_seconds": [], "process_together_seconds": []}
     if cores < 2:
         record["skipped"] = "one usable core"
         say("replicas: not measured (one usable core)")
@@ -492,18 +500,24 @@ def replicas(tier: Tier) -> dict:
     sims = [gr.Simulation(gr.Scene.elastic_gas(REFERENCE_N, 0.30, seed=seed)) for seed in range(1, cores + 1)]
     for sim in sims:
         equilibrate_gas(sim, tier)
-    for _ in range(tier.replica_rounds):
-        start = time.perf_counter()
-        for sim in sims:
-            sim.run(events=tier.replica_events)
-        record["sequential_seconds"].append(time.perf_counter() - start)
-        start = time.perf_counter()
-        gr.run_replicas(sims, events=tier.replica_events)
-        record["parallel_seconds"].append(time.perf_counter() - start)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "scene.toml"
+        path.write_text(sims[0].scene.to_toml())
+        for _ in range(tier.replica_rounds):
+            start = time.perf_counter()
+            for sim in sims:
+                sim.run(events=tier.replica_events)
+            record["sequential_seconds"].append(time.perf_counter() - start)
+            start = time.perf_counter()
+            gr.run_replicas(sims, events=tier.replica_events)
+            record["parallel_seconds"].append(time.perf_counter() - start)
+            alone, together = machine_scaling(path, sims[0].n, cores, tier)
+            record["process_alone_seconds"].append(alone)
+            record["process_together_seconds"].append(together)
     record["speedup"] = min(record["sequential_seconds"]) / min(record["parallel_seconds"])
     ratios = np.array(record["sequential_seconds"]) / np.array(record["parallel_seconds"])
     record["speedup_median"] = float(np.median(ratios))
-    record.update(machine_scaling(sims[0], cores, tier))
+    record["process_speedup"] = cores * min(record["process_alone_seconds"]) / min(record["process_together_seconds"])
     say(f"replicas: {cores} B1 gases of {REFERENCE_N} grains, {tier.replica_events} events each: "
         f"{record['speedup']:.2f}× faster all at once than one after another (fastest runs; median of "
         f"{len(ratios)} rounds {record['speedup_median']:.2f}×); {cores} separate processes at once: "
@@ -511,30 +525,36 @@ def replicas(tier: Tier) -> dict:
     return record
 
 
-def machine_scaling(sim: gr.Simulation, cores: int, tier: Tier) -> dict:
-    """What the machine itself gives to work that shares nothing: the same run (``sim``'s scene,
-    ``tier.replica_events`` events after a short warm-up) in one process alone, then in ``cores``
-    processes at once, ``tier.replica_rounds`` times. Their throughput over the lone process's
-    (fastest of each side) is the most any parallel code can reach here: cores that share a
-    chip's power, caches and memory, or a host's, give less than one run's speed each."""
-    alone, together = [], []
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "scene.toml"
-        path.write_text(sim.scene.to_toml())
-        command = [sys.executable, __file__, "--python-rate", str(path), str(sim.n), str(tier.replica_events)]
+def machine_scaling(path: Path, warmup: int, cores: int, tier: Tier) -> tuple[float, float]:
+    """What the machine itself gives to work that shares nothing: the same run (the scene at
+    ``path``, ``tier.replica_events`` events after ``warmup``) in one process alone, then in
+    ``cores`` processes at once, which warm up first and start their timed runs together. Returns
+    the lone run's seconds and the slowest of the simultaneous runs'. Their throughput over the
+    lone process's is the most any parallel code can reach here: cores that share a chip's power,
+    caches and memory, or a host's, give less than one run's speed each."""
+    command = [sys.executable, __file__, "--python-rate", str(path), str(warmup), str(tier.replica_events),
+               "--on-signal"]
 
-        def seconds(process: subprocess.Popen) -> float:
-            out, _ = process.communicate()
-            if process.returncode != 0:
-                raise subprocess.CalledProcessError(process.returncode, command)
-            return json.loads(out.strip().splitlines()[-1])["seconds"]
+    def start(count: int) -> list[subprocess.Popen]:
+        processes = [subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                     for _ in range(count)]
+        for process in processes:
+            if process.stdout.readline().strip() != "ready":
+                raise RuntimeError(f"{' '.join(command)}: did not warm up")
+        for process in processes:
+            process.stdin.write("go\n")
+            process.stdin.flush()
+        return processes
 
-        for _ in range(tier.replica_rounds):
-            alone.append(seconds(subprocess.Popen(command, stdout=subprocess.PIPE, text=True)))
-            processes = [subprocess.Popen(command, stdout=subprocess.PIPE, text=True) for _ in range(cores)]
-            together.append(max(seconds(p) for p in processes))
-    return {"process_alone_seconds": alone, "process_together_seconds": together,
-            "process_speedup": cores * min(alone) / min(together)}
+    def seconds(process: subprocess.Popen) -> float:
+        out, _ = process.communicate()
+        if process.returncode != 0:
+            raise subprocess.CalledProcessError(process.returncode, command)
+        return json.loads(out.strip().splitlines()[-1])["seconds"]
+
+    alone = seconds(start(1)[0])
+    together = max(seconds(p) for p in start(cores))
+    return alone, together
 
 
 # ----------------------------------------------------------------------------------- machine
@@ -1031,18 +1051,20 @@ def write_report(results: dict, out: Path) -> None:
               "thread pool, one replica per thread). Each replica follows the same trajectory either way; the "
               "speed-up is the first time over the second.", ""]
     if "speedup" in rep:
-        lines += table(["round", "one after another (s)", "all at once (s)", "speed-up"],
-                       [[k + 1, g(a, 4), g(b, 4), f"{a / b:.2f}×"]
-                        for k, (a, b) in enumerate(zip(rep["sequential_seconds"], rep["parallel_seconds"],
-                                                       strict=True))])
+        lines += table(["round", "one after another (s)", "all at once (s)", "speed-up",
+                        "one process alone (s)", f"{rep['replicas']} processes at once (s)", "their speed-up"],
+                       [[k + 1, g(a, 4), g(b, 4), f"{a / b:.2f}×", g(c, 4), g(d, 4),
+                         f"{rep['replicas'] * c / d:.2f}×"]
+                        for k, (a, b, c, d) in enumerate(zip(rep["sequential_seconds"], rep["parallel_seconds"],
+                                                             rep["process_alone_seconds"],
+                                                             rep["process_together_seconds"], strict=True))])
         lines += [f"Fastest of each side: {rep['speedup']:.2f}×.", "",
-                  f"What the machine gives to work that shares nothing: the same run ({rep['events']} events "
-                  f"of seed 1's scene after {rep['n']} warm-up events, from its TOML) in one process alone and "
-                  f"in {rep['replicas']} processes at once, {len(rep['process_alone_seconds'])} times; "
-                  "throughput over the lone process's, fastest of each side: "
-                  f"**{rep['process_speedup']:.2f}×**, the most any parallel code reaches here. Every run, "
-                  f"alone: {', '.join(f'{s:.3f}' for s in rep['process_alone_seconds'])} s; at once (the "
-                  f"slowest of each): {', '.join(f'{s:.3f}' for s in rep['process_together_seconds'])} s.", ""]
+                  f"What the machine gives to work that shares nothing, measured in the same rounds: the same run "
+                  f"({rep['events']} events of seed 1's scene after {rep['n']} warm-up events, from its TOML) in "
+                  f"one process alone and in {rep['replicas']} processes at once, which warm up first and start "
+                  "their timed runs together (the slowest of them counts); throughput over the lone process's, "
+                  f"fastest of each side: **{rep['process_speedup']:.2f}×**, the most any parallel code reaches "
+                  "here.", ""]
     else:
         lines += [f"Not measured: {rep['skipped']}.", ""]
 
@@ -1094,6 +1116,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="do not build and run the Rust example (the Python layer is then not compared)")
     parser.add_argument("--memory-probe", nargs=2, metavar=("KIND", "N"), help=argparse.SUPPRESS)
     parser.add_argument("--python-rate", nargs=3, metavar=("SCENE", "WARMUP", "EVENTS"), help=argparse.SUPPRESS)
+    parser.add_argument("--on-signal", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
     if args.memory_probe:
@@ -1102,7 +1125,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.python_rate:
         path, warmup, events = args.python_rate
-        print(json.dumps(python_rate(path, int(warmup), int(events))))
+        print(json.dumps(python_rate(path, int(warmup), int(events), args.on_signal)))
         return 0
 
     tier = TIERS["smoke" if args.smoke else "quick" if args.quick else "full"]
