@@ -801,7 +801,7 @@ impl Simulation {
             lists.relabel(&old_of_new, &new_of_old);
         }
         self.queue.relabel(&new_of_old);
-        for (place, &id) in self.queue.ids().iter().enumerate() {
+        for (place, id) in self.queue.ids().enumerate() {
             self.place_of[id as usize] = place as u32;
         }
     }

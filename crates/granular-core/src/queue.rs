@@ -46,6 +46,20 @@ const NEAR_LIMIT: usize = 64;
 /// Grains a block holds: a block is then 32 bytes, half a cache line.
 const BLOCK_GRAINS: usize = 6;
 
+/// What the queue keeps of a grain, in one record so that re-scheduling a grain, and opening
+/// the bucket it is entered in, read one cache line of it instead of one for each field.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(16))]
+struct Slot {
+    /// Its event time.
+    time: f64,
+    /// Its id, which breaks ties.
+    id: u32,
+    /// Where its entry is: [`NEAR`], [`FAR`] or its bucket's index. Any other entry that names
+    /// the grain is stale.
+    at: u32,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Entry {
     time: f64,
@@ -100,13 +114,8 @@ enum Holder {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(into = "Pending", try_from = "Pending")]
 pub struct EventQueue {
-    /// Event time of each grain.
-    time: Vec<f64>,
-    /// Id of each grain, which breaks ties.
-    id: Vec<u32>,
-    /// Where each grain's entry is: [`NEAR`], [`FAR`] or its bucket's index. Any other entry
-    /// that names the grain is stale.
-    at: Vec<u32>,
+    /// Each grain's time, id and entry, by storage place.
+    slots: Vec<Slot>,
     /// Each bucket's block; a power of two of them, used round the calendar.
     buckets: Vec<Block>,
     /// Blocks that filled, chained from their bucket's block; `free` lists those unused.
@@ -140,8 +149,8 @@ struct Pending {
 impl From<EventQueue> for Pending {
     fn from(q: EventQueue) -> Pending {
         Pending {
-            time: q.time,
-            id: q.id,
+            time: q.slots.iter().map(|s| s.time).collect(),
+            id: q.slots.iter().map(|s| s.id).collect(),
         }
     }
 }
@@ -174,12 +183,14 @@ impl EventQueue {
     }
 
     fn with_times(time: Vec<f64>, id: Vec<u32>) -> EventQueue {
-        let n = time.len();
-        let buckets = (n / 4).max(16).next_power_of_two();
+        let buckets = (time.len() / 4).max(16).next_power_of_two();
+        let slots = time
+            .into_iter()
+            .zip(id)
+            .map(|(time, id)| Slot { time, id, at: NONE })
+            .collect();
         let mut q = EventQueue {
-            time,
-            id,
-            at: vec![NONE; n],
+            slots,
             buckets: vec![EMPTY; buckets],
             spilled: Vec::new(),
             free: Vec::new(),
@@ -196,19 +207,17 @@ impl EventQueue {
     }
 
     pub fn len(&self) -> usize {
-        self.time.len()
+        self.slots.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.time.is_empty()
+        self.slots.is_empty()
     }
 
     /// Bytes held by the calendar.
     pub fn bytes(&self) -> usize {
         use std::mem::{size_of, size_of_val};
-        size_of_val(&self.time[..])
-            + size_of_val(&self.id[..])
-            + size_of_val(&self.at[..])
+        size_of_val(&self.slots[..])
             + size_of_val(&self.buckets[..])
             + self.spilled.capacity() * size_of::<Block>()
             + self.free.capacity() * size_of::<u32>()
@@ -220,7 +229,11 @@ impl EventQueue {
     #[inline]
     pub fn peek(&mut self) -> Option<(usize, f64)> {
         if self.near.is_empty() && !self.open_next() {
-            let far = self.far.iter().rev().find(|&&g| self.at[g as usize] == FAR);
+            let far = self
+                .far
+                .iter()
+                .rev()
+                .find(|&&g| self.slots[g as usize].at == FAR);
             return far.map(|&g| (g as usize, f64::INFINITY));
         }
         let e = self.near[self.near.len() - 1];
@@ -259,8 +272,7 @@ impl EventQueue {
     /// Starts loading what re-scheduling grain `i` reads.
     #[inline]
     pub fn prefetch(&self, i: usize) {
-        crate::memory::prefetch(&self.time[i]);
-        crate::memory::prefetch(&self.at[i]);
+        crate::memory::prefetch(&self.slots[i]);
     }
 
     /// Opens the next bucket that holds a grain, rebuilding the calendar when the last one is
@@ -283,28 +295,29 @@ impl EventQueue {
     }
 
     pub fn time(&self, i: usize) -> f64 {
-        self.time[i]
+        self.slots[i].time
     }
 
     /// Id of the grain at place i: the queue keeps it for its tie-breaks, and it is the only
     /// copy.
     #[inline]
     pub fn id(&self, i: usize) -> u32 {
-        self.id[i]
+        self.slots[i].id
     }
 
     /// Ids of the grains by place.
-    pub fn ids(&self) -> &[u32] {
-        &self.id
+    pub fn ids(&self) -> impl ExactSizeIterator<Item = u32> + '_ {
+        self.slots.iter().map(|s| s.id)
     }
 
     /// Re-schedules grain `i` at time `t`.
     #[inline]
     pub fn schedule(&mut self, i: usize, t: f64) {
-        let old = self.time[i];
         let to = self.holder(t);
-        self.time[i] = t;
-        if self.at[i] == NEAR {
+        let slot = &mut self.slots[i];
+        let old = slot.time;
+        slot.time = t;
+        if slot.at == NEAR {
             self.take_from_near(i, old);
         }
         self.attach(i, to);
@@ -315,22 +328,18 @@ impl EventQueue {
 
     /// Follows the grains to new storage places: grain `old` is now stored at `new_of_old[old]`.
     pub fn relabel(&mut self, new_of_old: &[u32]) {
-        let n = self.time.len();
-        let mut time = vec![0.0; n];
-        let mut id = vec![0; n];
+        let mut slots = self.slots.clone();
         for (old, &new) in new_of_old.iter().enumerate() {
-            time[new as usize] = self.time[old];
-            id[new as usize] = self.id[old];
+            slots[new as usize] = self.slots[old];
         }
-        self.time = time;
-        self.id = id;
+        self.slots = slots;
         self.rebuild();
     }
 
     /// Subtracts `shift` from every time. Rounding is monotone, so the order holds.
     pub fn shift_times(&mut self, shift: f64) {
-        for t in &mut self.time {
-            *t -= shift;
+        for s in &mut self.slots {
+            s.time -= shift;
         }
         self.rebuild();
     }
@@ -341,13 +350,13 @@ impl EventQueue {
     /// Its ids are checked against the places of the grains by their owner.
     pub(crate) fn check(&self, times: &[f64], earlier_allowed: bool) -> Result<(), String> {
         let n = times.len();
-        if self.time.len() != n || self.id.len() != n {
+        if self.slots.len() != n {
             return Err(format!(
                 "the event queue holds {} entries for {n} grains",
-                self.time.len()
+                self.slots.len()
             ));
         }
-        for (i, (&queued, &due)) in self.time.iter().zip(times).enumerate() {
+        for (i, (queued, &due)) in self.slots.iter().map(|s| s.time).zip(times).enumerate() {
             let fits = queued.to_bits() == due.to_bits() || (earlier_allowed && queued < due);
             if !fits {
                 return Err(format!(
@@ -389,9 +398,10 @@ impl EventQueue {
     /// Grain `i`'s entry in the current bucket's array, at its queued time.
     #[inline]
     fn entry(&self, i: usize) -> Entry {
+        let slot = &self.slots[i];
         Entry {
-            time: self.time[i],
-            id: self.id[i],
+            time: slot.time,
+            id: slot.id,
             grain: i as u32,
         }
     }
@@ -409,7 +419,7 @@ impl EventQueue {
             // goes in before those.
             let key = Entry {
                 time: old,
-                id: self.id[i],
+                id: self.slots[i].id,
                 grain: i as u32,
             };
             let k = self.near.partition_point(|e| key.before(e));
@@ -426,15 +436,15 @@ impl EventQueue {
     fn attach(&mut self, i: usize, to: Holder) {
         match to {
             Holder::Near => {
-                self.at[i] = NEAR;
+                self.slots[i].at = NEAR;
                 let item = self.entry(i);
                 // Latest first: the entries that come after the new one stay in front of it.
                 let k = self.near.partition_point(|e| item.before(e));
                 self.near.insert(k, item);
             }
             Holder::Bucket(b) => {
-                if self.at[i] != b as u32 {
-                    self.at[i] = b as u32;
+                if self.slots[i].at != b as u32 {
+                    self.slots[i].at = b as u32;
                     if self.buckets[b].len as usize == BLOCK_GRAINS {
                         self.spill(b);
                     }
@@ -444,8 +454,8 @@ impl EventQueue {
                 }
             }
             Holder::Far => {
-                if self.at[i] != FAR {
-                    self.at[i] = FAR;
+                if self.slots[i].at != FAR {
+                    self.slots[i].at = FAR;
                     self.far.push(i as u32);
                 }
             }
@@ -481,8 +491,9 @@ impl EventQueue {
         loop {
             for &g in &block.grains[..block.len as usize] {
                 // A grain named twice (it left the bucket and came back) is taken once.
-                if self.at[g as usize] == b as u32 {
-                    self.at[g as usize] = NEAR;
+                let slot = &mut self.slots[g as usize];
+                if slot.at == b as u32 {
+                    slot.at = NEAR;
                     self.near.push(self.entry(g as usize));
                 }
             }
@@ -499,16 +510,16 @@ impl EventQueue {
     /// earliest event, the current bucket on the earliest event's, and every grain where its
     /// time belongs.
     fn rebuild(&mut self) {
-        let n = self.time.len();
+        let n = self.slots.len();
         // The width comes from every `stride`-th grain's time (all of them up to SAMPLE
         // grains): a sample guesses how densely events crowd the near future as well as all
         // of them do, at a fraction of the selection's cost. Only speed rides on the width.
         let stride = n.div_ceil(SAMPLE).max(1);
         let mut finite: Vec<f64> = self
-            .time
+            .slots
             .iter()
             .step_by(stride)
-            .copied()
+            .map(|s| s.time)
             .filter(|t| t.is_finite())
             .collect();
         self.buckets.fill(EMPTY);
@@ -516,8 +527,11 @@ impl EventQueue {
         self.free.clear();
         self.far.clear();
         self.near.clear();
-        self.at.fill(NONE);
-        let earliest = self.time.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut earliest = f64::INFINITY;
+        for s in &mut self.slots {
+            s.at = NONE;
+            earliest = earliest.min(s.time);
+        }
         if earliest.is_finite() {
             // The width that puts PER_BUCKET events in each bucket up to the q-th sampled
             // event, which stands for q·stride of all.
@@ -540,9 +554,9 @@ impl EventQueue {
         }
         self.horizon = self.current.saturating_add(self.buckets.len() as i64);
         for i in 0..n {
-            match self.holder(self.time[i]) {
+            match self.holder(self.slots[i].time) {
                 Holder::Near => {
-                    self.at[i] = NEAR;
+                    self.slots[i].at = NEAR;
                     self.near.push(self.entry(i));
                 }
                 to => self.attach(i, to),
