@@ -75,7 +75,8 @@ pub fn image_shifts(size: DVec3) -> [DVec3; 32] {
 }
 
 /// Every grain's neighbours, in rows of `capacity` entries (places in storage order, with
-/// the image each is seen at).
+/// the image each is seen at), each row led by its length, so that reading a row and its
+/// length fetches the same cache lines (two in most rows) instead of a line of lengths besides.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct NeighbourLists {
     /// How far a grain may move from its centre before its list is built again, in σ.
@@ -83,8 +84,8 @@ pub struct NeighbourLists {
     /// Centres closer than this are listed: the largest diameter and two skins.
     pub reach: f64,
     capacity: usize,
-    len: Vec<u32>,
-    entries: Vec<u32>,
+    /// Row i from `i·(capacity + 1)`: its length, then room for `capacity` entries.
+    rows: Vec<u32>,
     /// Where each grain stood when its list was built.
     pub centre: Vec<DVec3>,
 }
@@ -99,28 +100,41 @@ impl NeighbourLists {
             skin,
             reach,
             capacity,
-            len: vec![0; n],
-            entries: vec![0; n * capacity],
+            rows: vec![0; n * (capacity + 1)],
             centre: centres,
         }
+    }
+
+    /// Words from one row's start to the next's: its length and its room.
+    #[inline(always)]
+    fn stride(&self) -> usize {
+        self.capacity + 1
+    }
+
+    /// How many neighbours the grain at place i has.
+    #[inline(always)]
+    fn len(&self, i: usize) -> usize {
+        self.rows[i * self.stride()] as usize
     }
 
     /// The neighbours of the grain at place i, as entries for [`split`].
     #[inline(always)]
     pub fn of(&self, i: usize) -> &[u32] {
-        let start = i * self.capacity;
-        &self.entries[start..start + self.len[i] as usize]
+        let start = i * self.stride();
+        &self.rows[start + 1..start + 1 + self.rows[start] as usize]
     }
 
     /// Lists j, seen at image `code`, among i's neighbours, making every row longer if i's is
     /// full.
     #[inline]
     pub fn push(&mut self, i: usize, j: usize, code: usize) {
-        if self.len[i] as usize == self.capacity {
+        if self.len(i) == self.capacity {
             self.widen();
         }
-        self.entries[i * self.capacity + self.len[i] as usize] = entry(j, code);
-        self.len[i] += 1;
+        let start = i * self.stride();
+        let n = self.rows[start] as usize;
+        self.rows[start + 1 + n] = entry(j, code);
+        self.rows[start] += 1;
     }
 
     /// Lists each entry of `near` on i's row, and i on each one's row at the opposite image.
@@ -154,9 +168,9 @@ impl NeighbourLists {
         while row.len() > self.capacity {
             self.widen();
         }
-        let start = i * self.capacity;
-        self.entries[start..start + row.len()].copy_from_slice(row);
-        self.len[i] = row.len() as u32;
+        let start = i * self.stride();
+        self.rows[start + 1..start + 1 + row.len()].copy_from_slice(row);
+        self.rows[start] = row.len() as u32;
     }
 
     /// Takes a grain off the row of each entry of its old row `old` that is not on its new
@@ -171,10 +185,13 @@ impl NeighbourLists {
         for &e in old {
             if !on_new(e) {
                 let j = (e & PLACE_MASK) as usize;
-                let (start, n) = (j * self.capacity, self.len[j] as usize);
-                let row = &mut self.entries[start..start + n];
+                let start = j * self.stride();
+                let n = self.rows[start] as usize;
+                let (len, row) = self.rows[start..start + 1 + n]
+                    .split_first_mut()
+                    .expect("a row starts with its length");
                 if let Some(m) = find(row) {
-                    crate::rows::remove_at(row, &mut self.len[j], m);
+                    crate::rows::remove_at(row, len, m);
                 }
             }
         }
@@ -209,7 +226,7 @@ impl NeighbourLists {
     #[target_feature(enable = "avx2")]
     pub unsafe fn replace_avx2(&mut self, i: usize, near: &mut [u32], old: &mut Vec<u32>) -> usize {
         use std::arch::x86_64::*;
-        if near.len() > 16 || self.len[i] > 16 {
+        if near.len() > 16 || self.len(i) > 16 {
             return self.replace(i, near, old);
         }
         self.write_row(i, near, old);
@@ -245,30 +262,28 @@ impl NeighbourLists {
     #[inline(never)]
     fn widen(&mut self) {
         let wider = self.capacity + (self.capacity / 4).max(4);
-        self.entries = crate::rows::restride(&self.entries, &self.len, self.capacity, wider, 0, 0);
+        // Each row's length and entries move together, as a row of length + 1 words.
+        let words: Vec<u32> = (0..self.centre.len())
+            .map(|i| 1 + self.len(i) as u32)
+            .collect();
+        self.rows = crate::rows::restride(&self.rows, &words, self.stride(), wider + 1, 0, 0);
         self.capacity = wider;
     }
 
     /// After grains are stored in a new order: row and centre of new place p come from old
     /// place `old_of_new[p]`, and every neighbour is renamed by `new_of_old`.
     pub fn relabel(&mut self, old_of_new: &[u32], new_of_old: &[u32]) {
-        let cap = self.capacity;
-        let mut entries = vec![0; self.entries.len()];
+        let stride = self.stride();
+        let mut rows = vec![0; self.rows.len()];
         for (new, &old) in old_of_new.iter().enumerate() {
             let old = old as usize;
-            let len = self.len[old] as usize;
-            for (slot, &e) in entries[new * cap..new * cap + len]
-                .iter_mut()
-                .zip(&self.entries[old * cap..old * cap + len])
-            {
+            let row = self.of(old);
+            rows[new * stride] = row.len() as u32;
+            for (slot, &e) in rows[new * stride + 1..].iter_mut().zip(row) {
                 *slot = new_of_old[(e & PLACE_MASK) as usize] | (e & !PLACE_MASK);
             }
         }
-        self.entries = entries;
-        self.len = old_of_new
-            .iter()
-            .map(|&old| self.len[old as usize])
-            .collect();
+        self.rows = rows;
         self.centre = old_of_new
             .iter()
             .map(|&old| self.centre[old as usize])
@@ -278,10 +293,9 @@ impl NeighbourLists {
     /// That the lists fit `n` grains: a row and a centre each, every neighbour another grain,
     /// each listed by the grains it lists (for a checkpoint read back).
     pub fn check(&self, n: usize) -> Result<(), String> {
-        if self.len.len() != n
-            || self.centre.len() != n
-            || self.entries.len() != n * self.capacity
-            || self.len.iter().any(|&l| l as usize > self.capacity)
+        if self.centre.len() != n
+            || self.rows.len() != n * self.stride()
+            || (0..n).any(|i| self.len(i) > self.capacity)
         {
             return Err("neighbour lists do not fit the grains".into());
         }
@@ -298,11 +312,9 @@ impl NeighbourLists {
         Ok(())
     }
 
-    /// Bytes held: the rows, their lengths and the centres.
+    /// Bytes held: the rows with their lengths, and the centres.
     pub fn bytes(&self) -> usize {
-        std::mem::size_of_val(self.entries.as_slice())
-            + std::mem::size_of_val(self.len.as_slice())
-            + std::mem::size_of_val(self.centre.as_slice())
+        std::mem::size_of_val(self.rows.as_slice()) + std::mem::size_of_val(self.centre.as_slice())
     }
 
     /// Room per row, for a fluid at `packing_fraction` listing centres within `reach` (in σ
@@ -333,11 +345,14 @@ impl NeighbourLists {
             && c.z < inner.z
     }
 
-    /// Starts loading the row of the grain at place i.
+    /// Starts loading the row of the grain at place i: its first and last cache lines, and
+    /// the one between where a row spans three.
     #[inline]
     pub fn prefetch_row(&self, i: usize) {
-        crate::memory::prefetch(&self.len[i]);
-        crate::memory::prefetch(&self.entries[i * self.capacity]);
+        let start = i * self.stride();
+        crate::memory::prefetch_element(&self.rows, start);
+        crate::memory::prefetch_element(&self.rows, start + 16);
+        crate::memory::prefetch_element(&self.rows, start + self.capacity);
     }
 }
 
@@ -738,8 +753,8 @@ mod tests {
             let wide_joined = unsafe { wide.replace_avx2(i, &mut b, &mut old) };
             assert_eq!(wide_joined, joined);
             assert_eq!(a[..joined], b[..joined]);
-            assert_eq!(wide.len, lists.len);
-            assert_eq!(wide.entries, lists.entries);
+            // Lengths and entries alike.
+            assert_eq!(wide.rows, lists.rows);
         }
         assert!(lengths.iter().all(|&seen| seen), "row lengths {lengths:?}");
     }
