@@ -310,8 +310,9 @@ impl EventQueue {
         self.slots.iter().map(|s| s.id)
     }
 
-    /// Re-schedules grain `i` at time `t`.
-    #[inline]
+    /// Re-schedules grain `i` at time `t`. Kept out of line: one copy serves every caller,
+    /// and `benchmarks/callgrind_account.py` counts the queue by this function's name.
+    #[inline(never)]
     pub fn schedule(&mut self, i: usize, t: f64) {
         let to = self.holder(t);
         let slot = &mut self.slots[i];
