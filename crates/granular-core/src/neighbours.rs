@@ -113,7 +113,7 @@ impl NeighbourLists {
 
     /// How many neighbours the grain at place i has.
     #[inline(always)]
-    fn len(&self, i: usize) -> usize {
+    fn row_len(&self, i: usize) -> usize {
         self.rows[i * self.stride()] as usize
     }
 
@@ -128,7 +128,7 @@ impl NeighbourLists {
     /// full.
     #[inline]
     pub fn push(&mut self, i: usize, j: usize, code: usize) {
-        if self.len(i) == self.capacity {
+        if self.row_len(i) == self.capacity {
             self.widen();
         }
         let start = i * self.stride();
@@ -226,7 +226,7 @@ impl NeighbourLists {
     #[target_feature(enable = "avx2")]
     pub unsafe fn replace_avx2(&mut self, i: usize, near: &mut [u32], old: &mut Vec<u32>) -> usize {
         use std::arch::x86_64::*;
-        if near.len() > 16 || self.len(i) > 16 {
+        if near.len() > 16 || self.row_len(i) > 16 {
             return self.replace(i, near, old);
         }
         self.write_row(i, near, old);
@@ -264,7 +264,7 @@ impl NeighbourLists {
         let wider = self.capacity + (self.capacity / 4).max(4);
         // Each row's length and entries move together, as a row of length + 1 words.
         let words: Vec<u32> = (0..self.centre.len())
-            .map(|i| 1 + self.len(i) as u32)
+            .map(|i| 1 + self.row_len(i) as u32)
             .collect();
         self.rows = crate::rows::restride(&self.rows, &words, self.stride(), wider + 1, 0, 0);
         self.capacity = wider;
@@ -295,7 +295,7 @@ impl NeighbourLists {
     pub fn check(&self, n: usize) -> Result<(), String> {
         if self.centre.len() != n
             || self.rows.len() != n * self.stride()
-            || (0..n).any(|i| self.len(i) > self.capacity)
+            || (0..n).any(|i| self.row_len(i) > self.capacity)
         {
             return Err("neighbour lists do not fit the grains".into());
         }
