@@ -58,7 +58,8 @@ pub enum Kind {
     },
 }
 
-/// A grain's next event as the engine reads it; it is stored packed in 16 bytes.
+/// A grain's next event as the engine reads it; it is stored as a [`PackedKind`] and the
+/// flight record's `event_time`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub time: f64,
@@ -70,7 +71,7 @@ const NO_EVENT: Event = Event {
     kind: Kind::Nothing,
 };
 
-/// Values of `PackedEvent::partner` that name a kind other than a pair, above every place.
+/// Values of `PackedKind::partner` that name a kind other than a pair, above every place.
 const CROSS: u32 = u32::MAX - 5;
 const WALL: u32 = u32::MAX - 4;
 const PLATE: u32 = u32::MAX - 3;
@@ -81,22 +82,21 @@ const NOTHING: u32 = u32::MAX;
 /// Places are below every kind's tag.
 const _: () = assert!(crate::scene::MAX_GRAINS <= CROSS as usize);
 
-/// An [`Event`] in 16 bytes instead of 24, as one is stored for every grain: `partner` holds
-/// the partner's place in a pair event and a tag above every place otherwise; `word` holds the
+/// A [`Kind`] in 8 bytes instead of 12, as one is stored for every grain: `partner` holds the
+/// partner's place in a pair event and a tag above every place otherwise; `word` holds the
 /// partner's collision counter, or twice the axis plus 1 at the high end for a side wall or a
 /// cell crossing.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-struct PackedEvent {
-    time: f64,
+struct PackedKind {
     partner: u32,
     word: u32,
 }
 
-impl From<Event> for PackedEvent {
+impl From<Kind> for PackedKind {
     #[inline]
-    fn from(e: Event) -> PackedEvent {
+    fn from(kind: Kind) -> PackedKind {
         let end = |axis: u8, upper: bool| 2 * axis as u32 + upper as u32;
-        let (partner, word) = match e.kind {
+        let (partner, word) = match kind {
             Kind::Pair {
                 partner,
                 partner_counter,
@@ -108,15 +108,11 @@ impl From<Event> for PackedEvent {
             Kind::Cylinder => (CYLINDER, 0),
             Kind::Nothing => (NOTHING, 0),
         };
-        PackedEvent {
-            time: e.time,
-            partner,
-            word,
-        }
+        PackedKind { partner, word }
     }
 }
 
-impl PackedEvent {
+impl PackedKind {
     #[inline]
     fn kind(&self) -> Kind {
         let (axis, upper) = ((self.word >> 1) as u8, self.word & 1 == 1);
@@ -131,13 +127,6 @@ impl PackedEvent {
             LID => Kind::Lid,
             CYLINDER => Kind::Cylinder,
             _ => Kind::Nothing,
-        }
-    }
-
-    fn event(&self) -> Event {
-        Event {
-            time: self.time,
-            kind: self.kind(),
         }
     }
 }
@@ -257,14 +246,16 @@ pub enum Progress {
 }
 
 /// What a pair prediction reads of a neighbour, in one 64-byte cache line: its position and
-/// velocity at its own time `t`, and its radius.
+/// velocity at its own time `t`, and the time of its stored event, which a contact with it
+/// must come before. The radius is its species' (`Simulation::radii`): kept here, it would
+/// leave the event time to a line of its own, fetched for every pair that wins a test.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[repr(C, align(64))]
 pub struct Flight {
     pub position: DVec3,
     pub t: f64,
     pub velocity: DVec3,
-    pub radius: f64,
+    pub event_time: f64,
 }
 
 /// Per-grain state, in arrays.
@@ -314,6 +305,8 @@ struct Levels {
     grids: Vec<Grid>,
     /// Largest radius in each grid.
     radius: Vec<f64>,
+    /// Whether every grain of the grid has that radius (its class holds one diameter).
+    one_size: Vec<bool>,
 }
 
 impl Levels {
@@ -330,12 +323,12 @@ impl Levels {
         });
         let mut class_of_species = vec![0u8; scene.species.len()];
         let mut largest: Vec<f64> = Vec::new();
-        let mut smallest = f64::INFINITY;
+        let mut smallest = Vec::new();
         for &k in &order {
             let d = scene.species[k].diameter;
-            if largest.is_empty() || d > 2.0 * smallest {
+            if largest.is_empty() || d > 2.0 * smallest[smallest.len() - 1] {
                 largest.push(d);
-                smallest = d;
+                smallest.push(d);
             } else {
                 *largest.last_mut().expect("a class exists") = d;
             }
@@ -364,7 +357,15 @@ impl Levels {
                 .collect()
         };
         let radius = largest.iter().map(|d| 0.5 * d).collect();
-        (Levels { grids, radius }, level)
+        let one_size = largest.iter().zip(&smallest).map(|(a, b)| a == b).collect();
+        (
+            Levels {
+                grids,
+                radius,
+                one_size,
+            },
+            level,
+        )
     }
 }
 
@@ -442,7 +443,7 @@ pub struct Simulation {
     /// Per-grain state by storage place, which follows position (see `sort_in_memory`); a
     /// grain's id is its index in the scene.
     grains: Grains,
-    events: Vec<PackedEvent>,
+    events: Vec<PackedKind>,
     /// Place of each grain id (the queue holds the id of the grain at each place).
     place_of: Vec<u32>,
     /// Event count at which grains are next sorted in memory, and the events between sorts.
@@ -485,9 +486,10 @@ pub struct Simulation {
     size: DVec3,
     periodic: [bool; 3],
     species_count: usize,
-    /// Inverse mass and inverse moment of inertia by species (0 for a species without
-    /// inertia): a few numbers that stay in cache, where per-grain copies would cost 16 bytes
+    /// Radius, inverse mass and inverse moment of inertia by species (0 for a species without
+    /// inertia): a few numbers that stay in cache, where per-grain copies would cost 24 bytes
     /// a grain.
+    radii: Vec<f64>,
     inv_mass: Vec<f64>,
     inv_inertia: Vec<f64>,
     /// Grain–grain materials by species pair (row-major), grain–wall by species.
@@ -510,14 +512,13 @@ impl Simulation {
         let rough = scene.is_rough();
         let g = &scene.grains;
         let species: Vec<u16> = g.species.iter().map(|&s| s as u16).collect();
-        let sp = |i: usize| scene.species[species[i] as usize];
         let grains = Grains {
             flight: (0..n)
                 .map(|i| Flight {
                     position: DVec3::from_array(g.positions[i]),
                     t: 0.0,
                     velocity: DVec3::from_array(g.velocities[i]),
-                    radius: sp(i).radius(),
+                    event_time: f64::INFINITY,
                 })
                 .collect(),
             angular_velocity: if rough {
@@ -550,6 +551,7 @@ impl Simulation {
             Vertical::Periodic => (None, None),
         };
         let species_count = scene.species.len();
+        let radii = scene.species.iter().map(|s| s.radius()).collect();
         let inv_mass = scene.species.iter().map(|s| 1.0 / s.mass).collect();
         let inv_inertia = scene
             .species
@@ -586,7 +588,7 @@ impl Simulation {
         };
         let mut sim = Simulation {
             grains,
-            events: vec![NO_EVENT.into(); n],
+            events: vec![NO_EVENT.kind.into(); n],
             place_of: (0..n as u32).collect(),
             next_sort: sort_every,
             sort_every,
@@ -623,6 +625,7 @@ impl Simulation {
                 c.z == Vertical::Periodic,
             ],
             species_count,
+            radii,
             inv_mass,
             inv_inertia,
             materials,
@@ -1071,11 +1074,34 @@ impl Simulation {
     }
 
     pub fn radius(&self, i: usize) -> f64 {
-        self.grains.flight[self.place_of[i] as usize].radius
+        self.radius_at(self.place_of[i] as usize)
     }
 
     pub fn mass(&self, i: usize) -> f64 {
         1.0 / self.inv_mass_at(self.place_of[i] as usize)
+    }
+
+    /// Radius of the grain stored at place k.
+    #[inline]
+    fn radius_at(&self, k: usize) -> f64 {
+        self.radii[self.species_at(k)]
+    }
+
+    /// The stored event of the grain at place k.
+    #[inline]
+    fn event(&self, k: usize) -> Event {
+        Event {
+            time: self.grains.flight[k].event_time,
+            kind: self.events[k].kind(),
+        }
+    }
+
+    /// Stores `event` as the grain at place k's: its kind among the events, its time in the
+    /// grain's flight record, where the pair tests of its neighbours find it.
+    #[inline]
+    fn store_event(&mut self, k: usize, event: Event) {
+        self.events[k] = event.kind.into();
+        self.grains.flight[k].event_time = event.time;
     }
 
     /// Species of the grain stored at place k; in a scene of one species the array is not
@@ -1369,7 +1395,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
             // On lists a grain's stored event is its next change of velocity, and its queue
             // entry comes earlier where it leaves its skin first.
-            if listed && t < self.sim.events[i].time {
+            if listed && t < self.sim.grains.flight[i].event_time {
                 self.rebuild(i);
                 continue;
             }
@@ -1581,12 +1607,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         sim.change_time -= shift;
         for f in sim.grains.flight.iter_mut() {
             f.t -= shift;
+            f.event_time -= shift;
         }
         for x in sim.grains.last_collision.iter_mut() {
             *x -= shift;
-        }
-        for e in sim.events.iter_mut() {
-            e.time -= shift;
         }
         sim.queue.shift_times(shift);
         sim.now -= shift;
@@ -1624,9 +1648,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let Flight {
             position: p,
             velocity: v,
-            radius: r,
             ..
         } = g.flight[i];
+        let r = sim.radius_at(i);
         let level = sim.level_at(i);
         let grid = &sim.levels.grids[level];
         let cell = grid.cell_of(i);
@@ -1743,7 +1767,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
 
         // Pairs. A partner whose own event comes first will predict again and find i then.
-        let partners = Partners::<GRAVITY>::of(sim);
+        let partners = Partners::<GRAVITY>::in_level(sim, level);
         if self.four_wide {
             // The walk gathers the grains, then the tests take them four at a time.
             #[cfg(target_arch = "x86_64")]
@@ -1817,11 +1841,13 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                             near.push(entry(j, shift_code(shift)));
                         });
                         let tests = pairs_avx2::pair_tests::<GRAVITY, true>;
+                        let partners = Partners::<GRAVITY>::in_level(sim, l);
                         tests(&partners, &self.image_shift, near, p, v, r, &mut best);
                     }
                     #[cfg(not(target_arch = "x86_64"))]
                     unreachable!("four-wide tests run only on x86-64");
                 } else {
+                    let partners = Partners::<GRAVITY>::in_level(sim, l);
                     other.for_each_in_region(lo, hi, |j, shift| {
                         partners.pair_test(p, v, r, j, Image::Shifted(shift), &mut best);
                     });
@@ -1852,7 +1878,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
         }
 
-        self.sim.events[i] = best.into();
+        self.sim.store_event(i, best);
         self.sim.queue.schedule(i, best.time);
     }
 
@@ -1876,7 +1902,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     #[inline(always)]
     fn earliest_contact(&self, i: usize, entries: &[u32], f: &Flight, best: &mut Event) {
         let partners = Partners::<GRAVITY>::of(self.sim);
-        let (p, v, r) = (f.position, f.velocity, f.radius);
+        let (p, v, r) = (f.position, f.velocity, partners.radii.of(i));
         if self.four_wide {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2, and every listed entry names a grain of this
@@ -1914,7 +1940,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let lists = sim.lists.as_ref().expect("predicting from lists");
         let f = &sim.grains.flight[i];
         let leave = sim.now + leave_skin(f.position - lists.centre[i], f.velocity, lists.skin);
-        sim.events[i] = contact.into();
+        sim.store_event(i, contact);
         sim.queue.schedule(i, leave.min(contact.time));
     }
 
@@ -1981,7 +2007,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
         let sim = &*self.sim;
         let f = sim.grains.flight[i];
-        let mut best = sim.events[i].event();
+        let mut best = sim.event(i);
         let stale = match best.kind {
             Kind::Pair {
                 partner,
@@ -2043,7 +2069,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 DVec3::ZERO
             },
             inv_mass: sim.inv_mass_at(i),
-            radius: g.flight[i].radius,
+            radius: sim.radius_at(i),
             inv_inertia: sim.inv_inertia_at(i),
         }
     }
@@ -2061,7 +2087,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
         }
         let d = dr.length();
-        let overlap = g.flight[i].radius + g.flight[j].radius - d;
+        let overlap = sim.radius_at(i) + sim.radius_at(j) - d;
         if overlap > sim.diagnostics.largest_pair_overlap {
             sim.diagnostics.largest_pair_overlap = overlap;
         }
@@ -2136,7 +2162,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let now = self.sim.now;
         let (zp, up) = (motion.height(now), motion.velocity(now));
         let g = &self.sim.grains;
-        let gap = g.flight[i].position.z - g.flight[i].radius - zp;
+        let gap = g.flight[i].position.z - self.sim.radius_at(i) - zp;
         let approach = g.flight[i].velocity.z - up;
         let rest = self.sim.rest_speed;
         if gap > contact_tolerance(now, approach, self.sim.root_tolerance) || approach >= 0.5 * rest
@@ -2176,9 +2202,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let Flight {
             position: p,
             velocity: v,
-            radius: r,
             ..
         } = g.flight[i];
+        let r = sim.radius_at(i);
         let far = if a == 2 {
             sim.lid.unwrap_or(f64::INFINITY)
         } else {
@@ -2233,7 +2259,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             self.predict(i);
             return;
         }
-        let depth = d + f.radius - radius;
+        let depth = d + sim.radius_at(i) - radius;
         if depth > self.sim.diagnostics.largest_wall_overlap {
             self.sim.diagnostics.largest_wall_overlap = depth;
         }
@@ -2253,7 +2279,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let now = sim.now;
         let f = sim.grains.flight[i];
         let (zl, ul) = (lid + motion.height(now), motion.velocity(now));
-        let gap = zl - (f.position.z + f.radius);
+        let gap = zl - (f.position.z + sim.radius_at(i));
         let approach = f.velocity.z - ul;
         if gap > contact_tolerance(now, approach, self.sim.root_tolerance) || approach <= 0.0 {
             self.predict(i);
@@ -2305,18 +2331,63 @@ fn entry_if_near(
 struct Partners<'a, const GRAVITY: bool> {
     flight: &'a [Flight],
     counter: &'a [u32],
-    events: &'a [PackedEvent],
+    radii: Radii<'a>,
     now: f64,
     gravity: f64,
 }
 
+/// The other grains' radii: one for all in a scene of one species, else by species.
+#[derive(Clone, Copy)]
+enum Radii<'a> {
+    One(f64),
+    BySpecies {
+        species: &'a [u16],
+        radius: &'a [f64],
+    },
+}
+
+impl Radii<'_> {
+    #[inline(always)]
+    fn of(&self, j: usize) -> f64 {
+        match *self {
+            Radii::One(r) => r,
+            Radii::BySpecies { species, radius } => radius[species[j] as usize],
+        }
+    }
+}
+
 impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
+    /// The other grains, of any grid.
     #[inline(always)]
     fn of(sim: &'a Simulation) -> Self {
+        Partners::with_radii(sim, sim.species_count == 1, sim.radii[0])
+    }
+
+    /// The other grains where all are of grid `l`: of one radius where its class holds one
+    /// diameter (a mixture of two sizes has a grid for each).
+    #[inline(always)]
+    fn in_level(sim: &'a Simulation, l: usize) -> Self {
+        let levels = &sim.levels;
+        if sim.species_count == 1 {
+            Partners::of(sim)
+        } else {
+            Partners::with_radii(sim, levels.one_size[l], levels.radius[l])
+        }
+    }
+
+    #[inline(always)]
+    fn with_radii(sim: &'a Simulation, one_size: bool, radius: f64) -> Self {
         Partners {
             flight: &sim.grains.flight,
             counter: &sim.grains.counter,
-            events: &sim.events,
+            radii: if one_size {
+                Radii::One(radius)
+            } else {
+                Radii::BySpecies {
+                    species: &sim.grains.species,
+                    radius: &sim.radii,
+                }
+            },
             now: sim.now,
             gravity: sim.gravity,
         }
@@ -2353,7 +2424,7 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
         if b >= 0.0 {
             return;
         }
-        let contact = r + self.flight[j].radius;
+        let contact = r + self.radii.of(j);
         let c = dr.length_squared() - contact * contact;
         // dt ≥ c/(−2b): a pair that cannot beat the best event so far needs no square root.
         if c > -2.0 * b * (best.time - now) * (1.0 + 1e-12) {
@@ -2370,7 +2441,7 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
             c / (-b + disc.sqrt())
         };
         let t = now + dt;
-        if t < best.time && t < self.events[j].time {
+        if t < best.time && t < self.flight[j].event_time {
             *best = Event {
                 time: t,
                 kind: Kind::Pair {
@@ -2572,8 +2643,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_kind_of_event_packs_into_16_bytes_and_back() {
-        assert_eq!(std::mem::size_of::<PackedEvent>(), 16);
+    fn every_kind_of_event_packs_into_8_bytes_and_back() {
+        assert_eq!(std::mem::size_of::<PackedKind>(), 8);
         let last_place = crate::scene::MAX_GRAINS as u32 - 1;
         let mut kinds = vec![
             Kind::Nothing,
@@ -2594,8 +2665,7 @@ mod tests {
             kinds.extend((0..3).map(|axis| Kind::Cross { axis, upper }));
         }
         for kind in kinds {
-            let event = Event { time: 2.5, kind };
-            assert_eq!(PackedEvent::from(event).event(), event);
+            assert_eq!(PackedKind::from(kind).kind(), kind);
         }
     }
 
@@ -2675,7 +2745,7 @@ mod tests {
                             nearest_image(dr[a], size[a])
                         }));
                         let dv = state[i].1 - state[j].1;
-                        let apart = sim.grains.flight[i].radius + sim.grains.flight[j].radius;
+                        let apart = sim.radius_at(i) + sim.radius_at(j);
                         let (b, c) = (dr.dot(dv), dr.length_squared() - apart * apart);
                         let disc = b * b - dv.length_squared() * c;
                         if b >= 0.0 || disc < 0.0 {
@@ -2686,7 +2756,7 @@ mod tests {
                             l.of(i).iter().any(|&e| crate::neighbours::split(e).0 == j)
                         });
                         let due = |k: usize| match listed {
-                            true => sim.events[k].time,
+                            true => sim.grains.flight[k].event_time,
                             false => sim.queue.time(k),
                         };
                         let first = due(i).min(due(j));

@@ -127,3 +127,50 @@ fn neighbour_lists_refuse_scenes_they_do_not_fit() {
     // A layer is left to its cells by default.
     assert_eq!(Simulation::new(layer).unwrap().neighbour_skin(), 0.0);
 }
+
+/// Grains of two sizes in one grid (ratio 1.4, so one size class) read each partner's radius
+/// by its species: every collision recorded is at the pair's contact distance, on cells and
+/// on lists, and an elastic run keeps energy and momentum and never overlaps.
+#[test]
+fn two_sizes_in_one_grid_collide_at_their_contact_distance() {
+    use granular_core::packing::{dense_scene, PackingRequest, Region, SceneOptions};
+    use granular_core::Species;
+    let species = [1.0, 1.4].map(|d: f64| Species {
+        diameter: d,
+        mass: d.powi(3),
+        inertia_factor: 0.4,
+    });
+    let request = PackingRequest {
+        n: 2000,
+        species: species.to_vec(),
+        composition: vec![0.5, 0.5],
+        packing_fraction: 0.45,
+        region: Region::periodic_cube(),
+        seed: 3,
+    };
+    let gas = dense_scene(&request, &SceneOptions::default()).unwrap();
+    for skin in [0.0, 0.25] {
+        let mut sim = Simulation::new(with_skin(gas.clone(), skin)).unwrap();
+        assert_eq!(sim.neighbour_skin() > 0.0, skin > 0.0);
+        sim.record_collisions(0.0, f64::INFINITY, 4000).unwrap();
+        sim.advance(f64::INFINITY, 20_000).unwrap();
+        let (records, _) = sim.take_collision_records();
+        assert!(records.len() > 2000, "{} collisions", records.len());
+        let mut sizes_met = [false; 3];
+        for r in &records {
+            let (a, b) = (r.first as usize, r.second as usize);
+            let contact = sim.radius(a) + sim.radius(b);
+            let d = r.first_position.distance(r.second_position);
+            assert!(
+                (d - contact).abs() <= 1e-9,
+                "skin {skin}: grains {a} and {b} collide {d} apart, in contact at {contact}"
+            );
+            sizes_met[sim.species_of(a) as usize + sim.species_of(b) as usize] = true;
+        }
+        assert_eq!(
+            sizes_met, [true; 3],
+            "small–small, small–large and large–large"
+        );
+        common::assert_elastic_run_conserves(&mut sim, 20.0, &format!("two sizes, skin {skin}"));
+    }
+}

@@ -29,14 +29,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
-use super::{Kind, PackedEvent, Simulation};
+use super::{Kind, PackedKind, Simulation};
 use crate::error::{Error, Result};
 
 const MAGIC: [u8; 8] = *b"GRANCKPT";
 
 /// Version of the layout and of the serialised state; a file of another version is refused.
 /// It changes whenever a stored type does.
-const FORMAT_VERSION: u32 = 10;
+const FORMAT_VERSION: u32 = 11;
 
 const HEADER: usize = 44;
 
@@ -135,6 +135,7 @@ impl Simulation {
         if self.scene.species.len() != species
             || self.materials.len() != species * species
             || self.wall_materials.len() != species
+            || self.radii.len() != species
             || self.inv_mass.len() != species
             || self.inv_inertia.len() != species
             || g.species.iter().any(|&s| s as usize >= species)
@@ -144,6 +145,7 @@ impl Simulation {
         let levels = &self.levels;
         if levels.grids.is_empty()
             || levels.radius.len() != levels.grids.len()
+            || levels.one_size.len() != levels.grids.len()
             || g.level.iter().any(|&l| l as usize >= levels.grids.len())
         {
             return Err("grains and neighbour grids do not match".into());
@@ -155,9 +157,9 @@ impl Simulation {
             lists.check(n)?;
         }
         for (i, packed) in self.events.iter().enumerate() {
-            let e = packed.event();
+            let e = self.event(i);
             // A tag or word that no event packs to is as wrong as an event that does not fit.
-            let fits = PackedEvent::from(e) == *packed
+            let fits = PackedKind::from(e.kind) == *packed
                 && match e.kind {
                     Kind::Nothing => e.time == f64::INFINITY,
                     Kind::Pair { partner, .. } => partner as usize != i && (partner as usize) < n,
@@ -177,7 +179,7 @@ impl Simulation {
         }) {
             return Err("grain ids and storage places do not match".into());
         }
-        let times: Vec<f64> = self.events.iter().map(|e| e.time).collect();
+        let times: Vec<f64> = g.flight.iter().map(|f| f.event_time).collect();
         self.queue.check(&times, self.lists.is_some())?;
         let mut kicked = vec![false; n];
         for &i in &self.kick_order.order {

@@ -15,7 +15,7 @@ use std::mem::offset_of;
 
 use glam::DVec3;
 
-use super::{Event, Flight, Kind, Partners};
+use super::{Event, Flight, Kind, Partners, Radii};
 use crate::neighbours::{load_point, split, transpose_points, OWN_IMAGE, PLACE_BITS};
 
 /// Whether this processor runs the four-wide test (checked once and remembered by std).
@@ -24,12 +24,12 @@ pub(super) fn available() -> bool {
     is_x86_feature_detected!("avx2")
 }
 
-/// A flight record is eight words, two halves of four: (position, t) and (velocity, radius),
-/// each loaded whole; records are 64-byte aligned, so each half is 32-byte aligned.
+/// A flight record is eight words, two halves of four: (position, t) and (velocity, event
+/// time), each loaded whole; records are 64-byte aligned, so each half is 32-byte aligned.
 const WORDS: usize = std::mem::size_of::<Flight>() / 8;
 const _: () = assert!(WORDS == 8 && std::mem::align_of::<Flight>() >= 32);
 const _: () = assert!(offset_of!(Flight, position) == 0 && offset_of!(Flight, t) == 24);
-const _: () = assert!(offset_of!(Flight, velocity) == 32 && offset_of!(Flight, radius) == 56);
+const _: () = assert!(offset_of!(Flight, velocity) == 32 && offset_of!(Flight, event_time) == 56);
 const _: () = assert!(std::mem::size_of::<DVec3>() == 24);
 
 /// The pair test of a grain (at p with velocity v and radius r, now) against every entry (a
@@ -42,6 +42,27 @@ const _: () = assert!(std::mem::size_of::<DVec3>() == 24);
 /// `partners` with an image code below 32.
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
+    partners: &Partners<'_, GRAVITY>,
+    shift: &[DVec3; 32],
+    entries: &[u32],
+    p: DVec3,
+    v: DVec3,
+    r: f64,
+    best: &mut Event,
+) {
+    // Compiled apart: the radii by species, where the loop holds them, cost a scene of one
+    // size 2% more instructions an event.
+    match partners.radii {
+        Radii::One(_) => tests::<GRAVITY, SHIFTED, true>(partners, shift, entries, p, v, r, best),
+        Radii::BySpecies { .. } => {
+            tests::<GRAVITY, SHIFTED, false>(partners, shift, entries, p, v, r, best)
+        }
+    }
+}
+
+/// [`pair_tests`] for radii that are all one (`ONE_SIZE`) or by species.
+#[target_feature(enable = "avx2")]
+unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
     partners: &Partners<'_, GRAVITY>,
     shift: &[DVec3; 32],
     entries: &[u32],
@@ -74,6 +95,12 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
     let sign = splat!(-0.0);
     let (g, half_g) = (splat!(partners.gravity), splat!(0.5 * partners.gravity));
     let lane = _mm256_set_epi64x(3, 2, 1, 0);
+    let radii = partners.radii;
+    // Where every grain has one radius, every contact is at one distance.
+    let one_contact = match radii {
+        Radii::One(rj) => splat!(r + rj),
+        Radii::BySpecies { .. } => zero,
+    };
     for group in entries.chunks(4) {
         // A last group of fewer than four repeats its last entry in the lanes left over, which
         // take no part: a scalar test there would branch on data, mispredicted about once a
@@ -101,7 +128,7 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
             }};
         }
         let (x0, y0, z0, t) = transposed!(0);
-        let (wx, wy, mut wz, radius) = transposed!(4);
+        let (wx, wy, mut wz, due) = transposed!(4);
         // The partners now: position + velocity·(now − t), and under gravity its fall.
         let age = _mm256_sub_pd(now4, t);
         let qx = _mm256_add_pd(x0, _mm256_mul_pd(wx, age));
@@ -138,7 +165,17 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
         if _mm256_movemask_pd(approaching) == 0 {
             continue;
         }
-        let contact = _mm256_add_pd(r4, radius);
+        let contact = if ONE_SIZE {
+            one_contact
+        } else {
+            let radius = _mm256_set_pd(
+                radii.of(j[3]),
+                radii.of(j[2]),
+                radii.of(j[1]),
+                radii.of(j[0]),
+            );
+            _mm256_add_pd(r4, radius)
+        };
         let c = _mm256_sub_pd(
             dot!(drx, dry, drz, drx, dry, drz),
             _mm256_mul_pd(contact, contact),
@@ -167,12 +204,16 @@ pub(super) unsafe fn pair_tests<const GRAVITY: bool, const SHIFTED: bool>(
             _mm256_add_pd(_mm256_xor_pd(b, sign), _mm256_sqrt_pd(disc)),
         );
         let dt = _mm256_blendv_pd(ahead, zero, touching);
+        let contact_time = _mm256_add_pd(now4, dt);
+        // A contact after the partner's own next event is not one.
+        let before_due = _mm256_cmp_pd::<_CMP_LT_OQ>(contact_time, due);
+        mask &= _mm256_movemask_pd(before_due);
         let mut t = [0.0f64; 4];
-        _mm256_storeu_pd(t.as_mut_ptr(), _mm256_add_pd(now4, dt));
+        _mm256_storeu_pd(t.as_mut_ptr(), contact_time);
         while mask != 0 {
             let k = mask.trailing_zeros() as usize;
             mask &= mask - 1;
-            if t[k] < best.time && t[k] < partners.events[j[k]].time {
+            if t[k] < best.time {
                 *best = Event {
                     time: t[k],
                     kind: Kind::Pair {
@@ -210,14 +251,14 @@ pub(super) unsafe fn all_own_images(entries: &[u32]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::{PackedEvent, NO_EVENT};
+    use crate::engine::NO_EVENT;
     use crate::neighbours::{entry, image_shifts};
     use crate::rng::Rng;
 
     /// The event the scalar loop picks from `entries`, and the event the four-wide tests pick,
-    /// at time 0 among grains of these flights, counters and events.
+    /// at time 0 among grains of these flights, counters and radii.
     fn both_ways<const GRAVITY: bool>(
-        (flight, counter, events): (&[Flight], &[u32], &[PackedEvent]),
+        (flight, counter, radii): (&[Flight], &[u32], Radii<'_>),
         gravity: f64,
         shift: &[DVec3; 32],
         entries: &[u32],
@@ -228,7 +269,7 @@ mod tests {
         let partners = &Partners::<GRAVITY> {
             flight,
             counter,
-            events,
+            radii,
             now: 0.0,
             gravity,
         };
@@ -310,29 +351,36 @@ mod tests {
                     }
                 })
                 .collect();
-            // Each partner stands where the image it is listed at brings it near grain 0.
+            // Each partner stands where the image it is listed at brings it near grain 0; some
+            // have events of their own, which a contact must come before.
             let flight: Vec<Flight> = (0..=n)
                 .map(|j| Flight {
                     position: DVec3::new(u(-1.6, 1.6), u(-1.6, 1.6), u(-1.6, 1.6))
                         - if j > 0 { shift[codes[j]] } else { DVec3::ZERO },
                     t: u(-0.5, 0.0),
                     velocity: DVec3::new(u(-2.0, 2.0), u(-2.0, 2.0), u(-2.0, 2.0)),
-                    radius: u(0.3, 0.6),
+                    event_time: if u(0.0, 1.0) < 0.3 {
+                        u(0.0, 0.4)
+                    } else {
+                        f64::INFINITY
+                    },
                 })
                 .collect();
             let counter: Vec<u32> = (0..=n as u32).map(|k| k * 7).collect();
-            let events: Vec<PackedEvent> = (0..=n)
-                .map(|_| {
-                    let mut e = NO_EVENT;
-                    if u(0.0, 1.0) < 0.3 {
-                        e.time = u(0.0, 0.4);
-                    }
-                    e.into()
-                })
-                .collect();
+            // Every grain a species of its own size, or all one size.
+            let species: Vec<u16> = (0..=n as u16).collect();
+            let sizes: Vec<f64> = (0..=n).map(|_| u(0.3, 0.6)).collect();
+            let radii = if trial % 5 == 0 {
+                Radii::One(sizes[0])
+            } else {
+                Radii::BySpecies {
+                    species: &species,
+                    radius: &sizes,
+                }
+            };
             let entries: Vec<u32> = (1..=n).map(|j| entry(j, codes[j])).collect();
             let f0 = flight[0];
-            let (p, v, r) = (f0.position, f0.velocity, f0.radius);
+            let (p, v, r) = (f0.position, f0.velocity, radii.of(0));
             let start = if trial % 4 == 0 {
                 NO_EVENT
             } else {
@@ -342,7 +390,7 @@ mod tests {
                 }
             };
             for gravity in [0.0, 1.0] {
-                let grains = (&flight[..], &counter[..], &events[..]);
+                let grains = (&flight[..], &counter[..], radii);
                 let grain = (p, v, r);
                 let (scalar, wide) = if gravity == 0.0 {
                     both_ways::<false>(grains, gravity, &shift, &entries, shifted, grain, start)
