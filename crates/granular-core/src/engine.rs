@@ -326,7 +326,7 @@ impl Levels {
         let mut smallest = Vec::new();
         for &k in &order {
             let d = scene.species[k].diameter;
-            if largest.is_empty() || d > 2.0 * smallest[smallest.len() - 1] {
+            if smallest.last().is_none_or(|&s| d > 2.0 * s) {
                 largest.push(d);
                 smallest.push(d);
             } else {

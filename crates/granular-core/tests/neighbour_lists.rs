@@ -173,4 +173,33 @@ fn two_sizes_in_one_grid_collide_at_their_contact_distance() {
         );
         common::assert_elastic_run_conserves(&mut sim, 20.0, &format!("two sizes, skin {skin}"));
     }
+    // With grains of 3σ besides, which get a grid of their own: each grid's tests take the
+    // radii of its grains, by species in the grid of two sizes and one in the other.
+    let large = Species {
+        diameter: 3.0,
+        mass: 27.0,
+        inertia_factor: 0.4,
+    };
+    let three = PackingRequest {
+        species: vec![species[0], species[1], large],
+        composition: vec![0.5, 0.49, 0.01],
+        ..request
+    };
+    let mut sim = Simulation::new(dense_scene(&three, &SceneOptions::default()).unwrap()).unwrap();
+    sim.record_collisions(0.0, f64::INFINITY, 4000).unwrap();
+    sim.advance(f64::INFINITY, 20_000).unwrap();
+    let (records, _) = sim.take_collision_records();
+    let mut large_met = 0;
+    for r in &records {
+        let (a, b) = (r.first as usize, r.second as usize);
+        let contact = sim.radius(a) + sim.radius(b);
+        let d = r.first_position.distance(r.second_position);
+        assert!(
+            (d - contact).abs() <= 1e-9,
+            "grains {a} and {b} collide {d} apart, in contact at {contact}"
+        );
+        large_met += (sim.species_of(a) == 2 || sim.species_of(b) == 2) as usize;
+    }
+    assert!(large_met > 100, "{large_met} collisions of a large grain");
+    common::assert_elastic_run_conserves(&mut sim, 20.0, "three sizes");
 }
