@@ -1,5 +1,7 @@
 """Shared small scenes for the Python tests (units: σ = m = g = 1)."""
 
+import signal
+
 import pytest
 
 import granular as gr
@@ -15,3 +17,13 @@ def gas_scene():
 def layer_scene():
     """A small rough vibrated layer: 12σ × 4σ, 3 deep (144 grains), Γ = 3, f* = 0.3."""
     return gr.Scene.vibrated_layer(lx=12, ly=4, depth=3, gamma=3.0, f_star=0.3, seed=2)
+
+
+@pytest.fixture
+def ctrl_c():
+    """Ctrl-C raising KeyboardInterrupt, as in an interactive session. A shell without job
+    control starts background commands with SIGINT ignored, and Python then leaves it so:
+    `_thread.interrupt_main` would do nothing, and a test waiting for it would wait for ever."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)

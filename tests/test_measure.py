@@ -173,7 +173,7 @@ def test_an_observer_that_raises_stops_the_run_at_its_sample_and_it_goes_on(laye
     assert same_state(sim, reference)
 
 
-def test_ctrl_c_interrupts_a_sampled_run_and_leaves_the_simulation_usable():
+def test_ctrl_c_interrupts_a_sampled_run_and_leaves_the_simulation_usable(ctrl_c):
     scene = gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=1)
     sim = gr.Simulation(scene)
     slabs = obs.SlabFields(dz=1.0, z_max=30.0)

@@ -158,7 +158,7 @@ def test_one_open_bar_follows_several_runs(layer_scene):
     assert bar.n == pytest.approx(0.75, rel=1e-12) and not bar.closed
 
 
-def test_ctrl_c_interrupts_and_leaves_the_simulation_usable():
+def test_ctrl_c_interrupts_and_leaves_the_simulation_usable(ctrl_c):
     scene = gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=1)
     sim = gr.Simulation(scene)
     timer = threading.Timer(0.3, _thread.interrupt_main)

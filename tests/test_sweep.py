@@ -107,7 +107,7 @@ def test_replicas_progress_bar(capsys):
     gr.run_replicas([], time=1.0)
 
 
-def test_ctrl_c_interrupts_replicas_and_leaves_them_usable():
+def test_ctrl_c_interrupts_replicas_and_leaves_them_usable(ctrl_c):
     scenes = [gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=seed) for seed in (1, 2)]
     sims = [gr.Simulation(s) for s in scenes]
     timer = threading.Timer(0.3, _thread.interrupt_main)
