@@ -128,6 +128,27 @@ fn neighbour_lists_refuse_scenes_they_do_not_fit() {
     assert_eq!(Simulation::new(layer).unwrap().neighbour_skin(), 0.0);
 }
 
+/// Runs 2·10⁴ events recording the collisions, asserts that each was at its pair's contact
+/// distance, and returns the species of each pair.
+fn species_met_at_contact(sim: &mut Simulation, label: &str) -> Vec<(u32, u32)> {
+    sim.record_collisions(0.0, f64::INFINITY, 4000).unwrap();
+    sim.advance(f64::INFINITY, 20_000).unwrap();
+    let (records, _) = sim.take_collision_records();
+    records
+        .iter()
+        .map(|r| {
+            let (a, b) = (r.first as usize, r.second as usize);
+            let contact = sim.radius(a) + sim.radius(b);
+            let d = r.first_position.distance(r.second_position);
+            assert!(
+                (d - contact).abs() <= 1e-9,
+                "{label}: grains {a} and {b} collide {d} apart, in contact at {contact}"
+            );
+            (sim.species_of(a), sim.species_of(b))
+        })
+        .collect()
+}
+
 /// Grains of two sizes in one grid (ratio 1.4, so one size class) read each partner's radius
 /// by its species: every collision recorded is at the pair's contact distance, on cells and
 /// on lists, and an elastic run keeps energy and momentum and never overlaps.
@@ -152,20 +173,11 @@ fn two_sizes_in_one_grid_collide_at_their_contact_distance() {
     for skin in [0.0, 0.25] {
         let mut sim = Simulation::new(with_skin(gas.clone(), skin)).unwrap();
         assert_eq!(sim.neighbour_skin() > 0.0, skin > 0.0);
-        sim.record_collisions(0.0, f64::INFINITY, 4000).unwrap();
-        sim.advance(f64::INFINITY, 20_000).unwrap();
-        let (records, _) = sim.take_collision_records();
-        assert!(records.len() > 2000, "{} collisions", records.len());
+        let met = species_met_at_contact(&mut sim, &format!("skin {skin}"));
+        assert!(met.len() > 2000, "{} collisions", met.len());
         let mut sizes_met = [false; 3];
-        for r in &records {
-            let (a, b) = (r.first as usize, r.second as usize);
-            let contact = sim.radius(a) + sim.radius(b);
-            let d = r.first_position.distance(r.second_position);
-            assert!(
-                (d - contact).abs() <= 1e-9,
-                "skin {skin}: grains {a} and {b} collide {d} apart, in contact at {contact}"
-            );
-            sizes_met[sim.species_of(a) as usize + sim.species_of(b) as usize] = true;
+        for (a, b) in met {
+            sizes_met[(a + b) as usize] = true;
         }
         assert_eq!(
             sizes_met, [true; 3],
@@ -186,20 +198,8 @@ fn two_sizes_in_one_grid_collide_at_their_contact_distance() {
         ..request
     };
     let mut sim = Simulation::new(dense_scene(&three, &SceneOptions::default()).unwrap()).unwrap();
-    sim.record_collisions(0.0, f64::INFINITY, 4000).unwrap();
-    sim.advance(f64::INFINITY, 20_000).unwrap();
-    let (records, _) = sim.take_collision_records();
-    let mut large_met = 0;
-    for r in &records {
-        let (a, b) = (r.first as usize, r.second as usize);
-        let contact = sim.radius(a) + sim.radius(b);
-        let d = r.first_position.distance(r.second_position);
-        assert!(
-            (d - contact).abs() <= 1e-9,
-            "grains {a} and {b} collide {d} apart, in contact at {contact}"
-        );
-        large_met += (sim.species_of(a) == 2 || sim.species_of(b) == 2) as usize;
-    }
+    let met = species_met_at_contact(&mut sim, "three sizes");
+    let large_met = met.iter().filter(|&&(a, b)| a == 2 || b == 2).count();
     assert!(large_met > 100, "{large_met} collisions of a large grain");
     common::assert_elastic_run_conserves(&mut sim, 20.0, "three sizes");
 }
