@@ -348,54 +348,89 @@ impl Grid {
     #[target_feature(enable = "avx2")]
     pub unsafe fn gather_slots_around(&self, k: [usize; 3], near: &mut Vec<u32>) -> usize {
         use std::arch::x86_64::*;
-        let chunks = self.room.div_ceil(8);
-        let most = 27 * self.room + 8 * chunks + self.overflow.len();
+        let room = self.room;
+        let chunks = room.div_ceil(8);
+        let most = 27 * room + 8 * chunks + self.overflow.len();
         if near.len() < most {
             near.resize(most, 0);
         }
-        let [x, y, z] = self.stencil(k);
+        // Read once: as far as the compiler knows, each store through `out` may change any
+        // field of the grid, which it would then read again for every cell.
+        let (count, overflowing) = (self.count.as_slice(), !self.overflow.is_empty());
         let (slots, out) = (self.slots.as_ptr(), near.as_mut_ptr());
+        // Cell c's row written at `len` with image code `image` added, then a full row's
+        // overflow; `len` moves past them. A macro, not a closure: called through a closure
+        // the walk ran 85 more instructions an event.
+        macro_rules! take {
+            ($c:expr, $image:expr, $len:ident) => {{
+                let (c, image) = ($c, $image);
+                let from = slots.wrapping_add(c * room) as *const __m256i;
+                let to = out.wrapping_add($len) as *mut __m256i;
+                // SAFETY: the row and the padding past the last one hold `chunks`·8 slots
+                // from the row's start; `near` has room for 27 full rows, a last row's
+                // `chunks`·8 and the whole overflow.
+                unsafe {
+                    let copy = |k: usize| {
+                        let grains = _mm256_loadu_si256(from.add(k));
+                        _mm256_storeu_si256(to.add(k), _mm256_or_si256(grains, image));
+                    };
+                    // Written out for the usual one or two chunks: a plain loop over the
+                    // chunks cost 60 more instructions an event on lists.
+                    copy(0);
+                    if chunks > 1 {
+                        copy(1);
+                        for k in 2..chunks {
+                            copy(k);
+                        }
+                    }
+                }
+                let held = count[c] as usize;
+                $len += held;
+                if overflowing && held == room {
+                    let code = _mm256_extract_epi32::<0>(image) as u32;
+                    for j in self.overflow_of(c) {
+                        near[$len] = j | code;
+                        $len += 1;
+                    }
+                }
+            }};
+        }
         let shifted =
             |code: usize| _mm256_set1_epi32((code << crate::neighbours::PLACE_BITS) as i32);
+        let mut len = 0;
+        let [nx, ny, nz] = [self.axes[0].count, self.axes[1].count, self.axes[2].count];
+        if k[0] > 0 && k[0] + 1 < nx && k[1] > 0 && k[1] + 1 < ny && k[2] > 0 && k[2] + 1 < nz {
+            // Inside the grid, as nearly every cell is: nine rows of three cells, contiguous
+            // in the cell array and all at their own image, in the order of the stencil's walk
+            // below without its bookkeeping, which had the gathering cost more instructions
+            // than the pair tests it feeds (B1 at φ = 0.30: 13% of all instructions less).
+            let image = shifted(image_code([0, 0, 0]));
+            let layer = nx * ny;
+            let corner = (k[0] - 1) + nx * (k[1] - 1) + layer * (k[2] - 1);
+            for dz in 0..3 {
+                for dy in 0..3 {
+                    let row = corner + dz * layer + dy * nx;
+                    for c in row..row + 3 {
+                        take!(c, image, len);
+                    }
+                }
+            }
+            return len;
+        }
+        let [x, y, z] = self.stencil(k);
         // An image code is the sum of its axes' parts; a step of −1 adds nothing.
         let x_image = [0, 1, 2].map(|c| shifted(image_code([period_step(x.shift[c]), -1, -1])));
-        let mut len = 0;
         for iz in 0..z.len {
             for iy in 0..y.len {
                 let row = z.offset[iz] + y.offset[iy];
                 let (sy, sz) = (period_step(y.shift[iy]), period_step(z.shift[iz]));
                 let row_image = shifted(image_code([-1, sy, sz]));
-                for (&offset, &x_image) in x.offset[..x.len].iter().zip(&x_image) {
-                    let c = row + offset;
-                    let image = _mm256_add_epi32(x_image, row_image);
-                    let from = slots.wrapping_add(c * self.room) as *const __m256i;
-                    let to = out.wrapping_add(len) as *mut __m256i;
-                    // SAFETY: the row and the padding past the last one hold `chunks`·8 slots
-                    // from the row's start; `near` has room for 27 full rows, a last row's
-                    // `chunks`·8 and the whole overflow.
-                    unsafe {
-                        let copy = |k: usize| {
-                            let grains = _mm256_loadu_si256(from.add(k));
-                            _mm256_storeu_si256(to.add(k), _mm256_or_si256(grains, image));
-                        };
-                        // Written out for the usual one or two chunks: a plain loop over
-                        // the chunks cost 60 more instructions an event on lists.
-                        copy(0);
-                        if chunks > 1 {
-                            copy(1);
-                            for k in 2..chunks {
-                                copy(k);
-                            }
-                        }
-                    }
-                    len += self.count[c] as usize;
-                    if self.count[c] as usize == self.room && !self.overflow.is_empty() {
-                        let code = _mm256_extract_epi32::<0>(image) as u32;
-                        for j in self.overflow_of(c) {
-                            near[len] = j | code;
-                            len += 1;
-                        }
-                    }
+                // Indexed: iterating the offsets and images together ran 60 more instructions
+                // an event.
+                #[allow(clippy::needless_range_loop)]
+                for ix in 0..x.len {
+                    let image = _mm256_add_epi32(x_image[ix], row_image);
+                    take!(row + x.offset[ix], image, len);
                 }
             }
         }
