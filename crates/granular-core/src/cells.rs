@@ -1198,9 +1198,17 @@ mod tests {
                     state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
                     (state >> 33) % m
                 };
+                // Most moves go into cell 0 or into the cell at (1, 1, 1), inside the grid where
+                // it has three cells or more along every axis (whose gathering takes another
+                // path), so that their rows outgrow their room.
+                let inner = grid.cell_at(counts.map(|c| 1.min(c - 1))) as u64;
                 for _ in 0..4 * n {
-                    // Most moves into cell 0, so that its row outgrows its room.
-                    let (i, c) = (draw(n as u64) as usize, draw(cells) * draw(2));
+                    let i = draw(n as u64) as usize;
+                    let c = match draw(4) {
+                        0 => 0,
+                        1 => inner,
+                        _ => draw(cells),
+                    };
                     slotted.move_to(i, c as u32);
                     grid.move_to(i, c as u32);
                 }
