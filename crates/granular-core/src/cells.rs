@@ -928,7 +928,7 @@ impl Grid {
         if cells != Some(self.count.len())
             || self.slots.len() != self.count.len() * self.room + SLOT_PADDING
             || linked != 0
-            || self.room % 4 != 0
+            || !self.room.is_multiple_of(4)
         {
             return Err("the cell grid's size does not match its axes".into());
         }

@@ -212,7 +212,7 @@ fn a_heated_gas_resumes_bit_for_bit_with_its_random_numbers_mid_stream() {
         sim.advance(f64::INFINITY, 12_345).unwrap();
         let kicks = sim.counters().kicks;
         assert!(
-            kicks > 0 && kicks % 250 != 0,
+            kicks > 0 && !kicks.is_multiple_of(250),
             "saved within a round of kicks ({kicks})"
         );
     };

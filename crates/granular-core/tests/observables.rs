@@ -124,7 +124,11 @@ fn packing(rng: &mut Rng, n: usize, l: f64, h: f64) -> Grains {
     let mut g = Grains::default();
     let mut placed: Vec<([f64; 3], f64)> = Vec::new();
     while placed.len() < n {
-        let d = if placed.len() % 2 == 0 { 1.0 } else { 1.4 };
+        let d = if placed.len().is_multiple_of(2) {
+            1.0
+        } else {
+            1.4
+        };
         let p = [
             l * rng.uniform(),
             l * rng.uniform(),
