@@ -3,8 +3,9 @@
 //! `cargo run --release -p granular-core --example rate -- SCENE.toml WARMUP_EVENTS TIMED_EVENTS`
 //!
 //! Reads the scene, runs `WARMUP_EVENTS` events untimed and then `TIMED_EVENTS` events timed,
-//! and prints one JSON line: the seconds, the events and pair collisions of the timed run, and
-//! events per second.
+//! and prints one JSON line: the seconds, the events and pair collisions of the timed run,
+//! events per second, and how many pair tests ran at once
+//! ([`pair_test_width`](granular_core::engine::pair_test_width)).
 
 use std::process::ExitCode;
 use std::time::Instant;
@@ -58,8 +59,9 @@ fn run() -> Result<String, String> {
 
     let events = after.events - before.events;
     Ok(format!(
-        "{{\"seconds\": {seconds:e}, \"events\": {events}, \"pair_collisions\": {}, \"events_per_second\": {:e}}}",
+        "{{\"seconds\": {seconds:e}, \"events\": {events}, \"pair_collisions\": {}, \"events_per_second\": {:e}, \"pair_test_width\": {}}}",
         after.pair_collisions - before.pair_collisions,
         events as f64 / seconds,
+        granular_core::engine::pair_test_width(),
     ))
 }

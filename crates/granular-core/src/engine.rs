@@ -29,6 +29,8 @@ use crate::scene::{Change, Scene, Setting, Side, Vertical};
 mod checkpoint;
 #[cfg(target_arch = "x86_64")]
 mod pairs_avx2;
+#[cfg(target_arch = "x86_64")]
+mod pairs_avx512;
 
 /// Local time after which every stored time is shifted back, by whole drive periods, so that
 /// time keeps its precision over arbitrarily long runs.
@@ -1238,6 +1240,9 @@ struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     sim: &'a mut Simulation,
     /// Whether the pair tests run four at a time ([`pairs_avx2`]).
     four_wide: bool,
+    /// Whether, where they do, they run eight at a time instead ([`pairs_avx512`]).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+    eight_wide: bool,
     /// The periodic image shift of each image code, as neighbour lists and gathered cell
     /// walks code them.
     image_shift: [DVec3; 32],
@@ -1253,18 +1258,68 @@ struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     crowded: bool,
 }
 
-impl<'a, const GRAVITY: bool, const ROUGH: bool> Engine<'a, GRAVITY, ROUGH> {
-    fn new(sim: &'a mut Simulation) -> Self {
+/// How many pair tests run at once: the most this processor runs (eight with AVX-512F, four
+/// with AVX2, else one), or fewer where the environment variable `GRANULAR_PAIR_TEST_WIDTH`
+/// asks for 4 or 1: to compare the widths in one build, or on a processor that lowers its
+/// clock for 512-bit arithmetic. Every width gives the same trajectory bit for bit. Read once.
+pub fn pair_test_width() -> usize {
+    static WIDTH: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *WIDTH.get_or_init(|| {
         #[cfg(target_arch = "x86_64")]
-        let four_wide = pairs_avx2::available();
+        let widest = if !pairs_avx2::available() {
+            1
+        } else if pairs_avx512::available() {
+            8
+        } else {
+            4
+        };
         #[cfg(not(target_arch = "x86_64"))]
-        let four_wide = false;
+        let widest = 1;
+        match std::env::var("GRANULAR_PAIR_TEST_WIDTH") {
+            Err(_) => widest,
+            Ok(asked) => match asked.trim().parse::<usize>() {
+                Ok(w @ (1 | 4 | 8)) => w.min(widest),
+                _ => {
+                    eprintln!(
+                        "granular: GRANULAR_PAIR_TEST_WIDTH = {asked:?} is not 1, 4 or 8; \
+                         the pair tests run {widest} at a time"
+                    );
+                    widest
+                }
+            },
+        }
+    })
+}
+
+/// The wide pair tests' signature: [`pairs_avx2::pair_tests`] and [`pairs_avx512::pair_tests`].
+#[cfg(target_arch = "x86_64")]
+type WideTests<const GRAVITY: bool> =
+    unsafe fn(&Partners<'_, GRAVITY>, &[DVec3; 32], &[u32], DVec3, DVec3, f64, &mut Event);
+
+impl<'a, const GRAVITY: bool, const ROUGH: bool> Engine<'a, GRAVITY, ROUGH> {
+    /// The pair tests eight at a time where the processor runs them, else four; `SHIFTED`
+    /// where some entry is seen at a periodic image. Only for an engine that is
+    /// [`four_wide`](Self::four_wide).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn wide_tests<const SHIFTED: bool>(&self) -> WideTests<GRAVITY> {
+        if self.eight_wide {
+            pairs_avx512::pair_tests::<GRAVITY, SHIFTED>
+        } else {
+            pairs_avx2::pair_tests::<GRAVITY, SHIFTED>
+        }
+    }
+
+    fn new(sim: &'a mut Simulation) -> Self {
+        let width = pair_test_width();
+        let (four_wide, eight_wide) = (width >= 4, width >= 8);
         let image_shift = crate::neighbours::image_shifts(sim.size);
         // Read only by the four-wide tests on cells.
         let crowded = four_wide && sim.lists.is_none() && crowded_neighbourhoods(sim);
         Engine {
             sim,
             four_wide,
+            eight_wide,
             image_shift,
             candidates: Vec::new(),
             old_row: Vec::new(),
@@ -1771,8 +1826,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if self.four_wide {
             // The walk gathers the grains, then the tests take them four at a time.
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the processor has AVX2, i is a grain, and every gathered entry names a
-            // grain of this simulation with an image code below 27.
+            // SAFETY: the processor has AVX2 (and AVX-512F where `wide_tests` picks the
+            // eight-wide tests), i is a grain, and every gathered entry names a grain of this
+            // simulation with an image code below 27.
             unsafe {
                 let (len, inside) = if self.crowded && grid.slotted() {
                     let len = grid.gather_slots_around(k, &mut self.candidates);
@@ -1796,12 +1852,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     }
                     (near.len(), inside)
                 };
-                let near = &self.candidates[..len];
                 let tests = if inside {
-                    pairs_avx2::pair_tests::<GRAVITY, false>
+                    self.wide_tests::<false>()
                 } else {
-                    pairs_avx2::pair_tests::<GRAVITY, true>
+                    self.wide_tests::<true>()
                 };
+                let near = &self.candidates[..len];
                 tests(&partners, &self.image_shift, near, p, v, r, &mut best);
             }
         } else {
@@ -1830,17 +1886,17 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     // A large grain meets hundreds of small ones in its region: gathered, and
                     // tested four at a time.
                     #[cfg(target_arch = "x86_64")]
-                    // SAFETY: the processor has AVX2, and every entry names a grain of this
-                    // simulation seen at one period or none along each axis, so with an image
+                    // SAFETY: the processor has what `wide_tests` asks for, and every entry
+                    // names a grain of this simulation seen at one period or none along each axis, so with an image
                     // code below 27: a region reaches at most a largest diameter beyond the
                     // box, and a period is at least three.
                     unsafe {
+                        let tests = self.wide_tests::<true>();
                         let near = &mut self.candidates;
                         near.clear();
                         other.for_each_in_region(lo, hi, |j, shift| {
                             near.push(entry(j, shift_code(shift)));
                         });
-                        let tests = pairs_avx2::pair_tests::<GRAVITY, true>;
                         let partners = Partners::<GRAVITY>::in_level(sim, l);
                         tests(&partners, &self.image_shift, near, p, v, r, &mut best);
                     }
@@ -1905,8 +1961,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let (p, v, r) = (f.position, f.velocity, partners.radii.of(i));
         if self.four_wide {
             #[cfg(target_arch = "x86_64")]
-            // SAFETY: the processor has AVX2, and every listed entry names a grain of this
-            // simulation with an image code below 27. A row that sees every neighbour at its
+            // SAFETY: the processor has what `wide_tests` asks for, and every listed entry
+            // names a grain of this simulation with an image code below 27. A row that sees every neighbour at its
             // own position (three tested rows in four at N = 10 976, nineteen in twenty at
             // 10⁶: grains away from the faces) is tested without image shifts. A grain whose
             // centre lies more than a list reach inside every face is such (two in three at
@@ -1916,9 +1972,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 let tests = if lists.sees_no_image(i, self.sim.size)
                     || pairs_avx2::all_own_images(entries)
                 {
-                    pairs_avx2::pair_tests::<GRAVITY, false>
+                    self.wide_tests::<false>()
                 } else {
-                    pairs_avx2::pair_tests::<GRAVITY, true>
+                    self.wide_tests::<true>()
                 };
                 tests(&partners, &self.image_shift, entries, p, v, r, best);
             }

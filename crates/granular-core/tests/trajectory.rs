@@ -128,6 +128,35 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
     assert_eq!(hash, MIXTURE, "got {hash:#x}");
 }
 
+/// The pair tests run eight, four or one at a time as the processor allows (or as
+/// `GRANULAR_PAIR_TEST_WIDTH` asks), and every width must leave the fingerprints above: this
+/// test binary runs them again under each narrower width than the processor's own.
+#[test]
+fn every_pair_test_width_keeps_the_trajectories() {
+    if std::env::var_os("GRANULAR_PAIR_TEST_WIDTH").is_some() {
+        return;
+    }
+    let fingerprinted = [
+        "elastic_gas_trajectory_is_unchanged",
+        "vibrated_layer_trajectory_is_unchanged",
+        "dense_gas_on_neighbour_lists_trajectory_is_unchanged",
+        "sorting_grains_in_memory_leaves_the_trajectory_alone",
+    ];
+    let widest = granular_core::engine::pair_test_width();
+    for width in [4, 1].into_iter().filter(|&w| w < widest) {
+        let run = std::process::Command::new(std::env::current_exe().unwrap())
+            .env("GRANULAR_PAIR_TEST_WIDTH", width.to_string())
+            .args(["--exact", "--test-threads", "1"])
+            .args(fingerprinted)
+            .output()
+            .unwrap();
+        let said = String::from_utf8_lossy(&run.stdout);
+        assert!(run.status.success(), "width {width}:\n{said}");
+        let passed = format!("{} passed", fingerprinted.len());
+        assert!(said.contains(&passed), "width {width}:\n{said}");
+    }
+}
+
 const GAS: u64 = 0x365cc19300a90485;
 const LAYER: u64 = 0xa99c90aa1eece9ca;
 const DENSE_GAS: u64 = 0x6b2ef5b87ca6abc7;

@@ -255,8 +255,9 @@ mod tests {
     use crate::neighbours::{entry, image_shifts};
     use crate::rng::Rng;
 
-    /// The event the scalar loop picks from `entries`, and the event the four-wide tests pick,
-    /// at time 0 among grains of these flights, counters and radii.
+    /// The event the scalar loop picks from `entries`, the event the four-wide tests pick, and
+    /// where the processor runs them the event the eight-wide tests pick, at time 0 among
+    /// grains of these flights, counters and radii.
     fn both_ways<const GRAVITY: bool>(
         (flight, counter, radii): (&[Flight], &[u32], Radii<'_>),
         gravity: f64,
@@ -265,7 +266,7 @@ mod tests {
         shifted: bool,
         (p, v, r): (DVec3, DVec3, f64),
         start: Event,
-    ) -> (Event, Event) {
+    ) -> (Event, Event, Option<Event>) {
         let partners = &Partners::<GRAVITY> {
             flight,
             counter,
@@ -291,7 +292,18 @@ mod tests {
         };
         // SAFETY: the caller has checked AVX2; entries name grains of `partners`, codes < 27.
         unsafe { tests(partners, shift, entries, p, v, r, &mut wide) };
-        (scalar, wide)
+        let eight = super::super::pairs_avx512::available().then(|| {
+            let mut eight = start;
+            let tests = if shifted {
+                super::super::pairs_avx512::pair_tests::<GRAVITY, true>
+            } else {
+                super::super::pairs_avx512::pair_tests::<GRAVITY, false>
+            };
+            // SAFETY: the processor has AVX-512F; entries as above.
+            unsafe { tests(partners, shift, entries, p, v, r, &mut eight) };
+            eight
+        });
+        (scalar, wide, eight)
     }
 
     /// Rows of every length up to three loads' worth, own images with now and then another
@@ -327,10 +339,10 @@ mod tests {
 
     /// Crowds of grains around one, at all ages, some touching it, some partners with earlier
     /// events of their own, and a best event so far that is sometimes beaten: the four-wide
-    /// tests must pick the scalar loop's event, bit for bit, with and without gravity and
-    /// periodic images.
+    /// tests, and where the processor runs them the eight-wide ones, must pick the scalar
+    /// loop's event, bit for bit, with and without gravity and periodic images.
     #[test]
-    fn four_at_a_time_pick_the_event_one_at_a_time_picks() {
+    fn four_and_eight_at_a_time_pick_the_event_one_at_a_time_picks() {
         if !available() {
             return;
         }
@@ -392,13 +404,17 @@ mod tests {
             for gravity in [0.0, 1.0] {
                 let grains = (&flight[..], &counter[..], radii);
                 let grain = (p, v, r);
-                let (scalar, wide) = if gravity == 0.0 {
+                let (scalar, wide, eight) = if gravity == 0.0 {
                     both_ways::<false>(grains, gravity, &shift, &entries, shifted, grain, start)
                 } else {
                     both_ways::<true>(grains, gravity, &shift, &entries, shifted, grain, start)
                 };
                 assert_eq!(scalar.time.to_bits(), wide.time.to_bits(), "trial {trial}");
                 assert_eq!(scalar.kind, wide.kind, "trial {trial}");
+                if let Some(eight) = eight {
+                    assert_eq!(scalar.time.to_bits(), eight.time.to_bits(), "trial {trial}");
+                    assert_eq!(scalar.kind, eight.kind, "trial {trial}");
+                }
                 found += matches!(scalar.kind, Kind::Pair { .. }) as usize;
             }
         }
