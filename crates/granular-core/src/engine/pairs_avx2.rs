@@ -208,20 +208,27 @@ unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
         // A contact after the partner's own next event is not one.
         let before_due = _mm256_cmp_pd::<_CMP_LT_OQ>(contact_time, due);
         mask &= _mm256_movemask_pd(before_due);
-        let mut t = [0.0f64; 4];
-        _mm256_storeu_pd(t.as_mut_ptr(), contact_time);
-        while mask != 0 {
-            let k = mask.trailing_zeros() as usize;
-            mask &= mask - 1;
-            if t[k] < best.time {
-                *best = Event {
-                    time: t[k],
-                    kind: Kind::Pair {
-                        partner: j[k] as u32,
-                        partner_counter: partners.counter[j[k]],
-                    },
-                };
-            }
+        if mask == 0 {
+            continue;
+        }
+        // The scalar loop keeps the first lane, in list order, of the earliest time below the
+        // best so far: the earliest of the lanes, then the first lane holding it.
+        let kept = _mm256_and_pd(found, before_due);
+        let held = _mm256_blendv_pd(splat!(f64::INFINITY), contact_time, kept);
+        let pairs = _mm256_min_pd(held, _mm256_permute2f128_pd::<1>(held, held));
+        let earliest = _mm256_cvtsd_f64(_mm256_min_pd(pairs, _mm256_permute_pd::<0b0101>(pairs)));
+        if earliest < best.time {
+            let at = _mm256_cmp_pd::<_CMP_EQ_OQ>(held, splat!(earliest));
+            let k = (_mm256_movemask_pd(at) & mask).trailing_zeros() as usize;
+            let mut t = [0.0f64; 4];
+            _mm256_storeu_pd(t.as_mut_ptr(), contact_time);
+            *best = Event {
+                time: t[k],
+                kind: Kind::Pair {
+                    partner: j[k] as u32,
+                    partner_counter: partners.counter[j[k]],
+                },
+            };
         }
     }
 }

@@ -226,21 +226,27 @@ unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
         let dt = _mm512_mask_blend_pd(touching, ahead, zero);
         let contact_time = _mm512_add_pd(now8, dt);
         // A contact after the partner's own next event is not one.
-        let mut mask = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(found, contact_time, due) as u32;
-        let mut t = [0.0f64; 8];
-        _mm512_storeu_pd(t.as_mut_ptr(), contact_time);
-        while mask != 0 {
-            let k = mask.trailing_zeros() as usize;
-            mask &= mask - 1;
-            if t[k] < best.time {
-                *best = Event {
-                    time: t[k],
-                    kind: Kind::Pair {
-                        partner: j[k] as u32,
-                        partner_counter: partners.counter[j[k]],
-                    },
-                };
-            }
+        let due_first = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(found, contact_time, due);
+        if due_first == 0 {
+            continue;
+        }
+        // The scalar loop keeps the first lane, in list order, of the earliest time below the
+        // best so far: the earliest of the lanes, then the first lane holding it.
+        let held = _mm512_mask_blend_pd(due_first, splat!(f64::INFINITY), contact_time);
+        let earliest = _mm512_reduce_min_pd(held);
+        if earliest < best.time {
+            let at = _mm512_mask_cmp_pd_mask::<_CMP_EQ_OQ>(due_first, held, splat!(earliest));
+            let k = at.trailing_zeros() as usize;
+            *best = Event {
+                time: _mm512_cvtsd_f64(_mm512_maskz_compress_pd(
+                    at & at.wrapping_neg(),
+                    contact_time,
+                )),
+                kind: Kind::Pair {
+                    partner: j[k] as u32,
+                    partner_counter: partners.counter[j[k]],
+                },
+            };
         }
     }
 }
