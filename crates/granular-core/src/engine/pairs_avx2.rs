@@ -344,6 +344,57 @@ mod tests {
         assert!(own > 5000 && other > 5000, "{own} all own, {other} not");
     }
 
+    /// Partners that would meet the grain at the same instant, bit for bit: the scalar loop
+    /// keeps the first listed, and so must the wide tests, whichever lanes and groups the
+    /// tied partners fall in.
+    #[test]
+    fn a_tie_goes_to_the_first_partner_listed() {
+        if !available() {
+            return;
+        }
+        let shift = image_shifts(DVec3::new(9.0, 9.0, 9.0));
+        // Grain 0 at rest; partners on the x axis coming at it, every fourth at 2 (tied), the
+        // others farther off.
+        let n = 20;
+        let tied = |j: usize| j % 4 == 1;
+        let flight: Vec<Flight> = (0..=n)
+            .map(|j| Flight {
+                position: DVec3::new(
+                    [2.5, 2.0][tied(j) as usize] * (j > 0) as u8 as f64,
+                    0.0,
+                    0.0,
+                ),
+                t: 0.0,
+                velocity: DVec3::new(-((j > 0) as u8 as f64), 0.0, 0.0),
+                event_time: f64::INFINITY,
+            })
+            .collect();
+        let counter = vec![0u32; n + 1];
+        let far: Vec<usize> = (1..=n).filter(|&j| !tied(j)).collect();
+        for (first, at) in [(5, 0), (9, 3), (13, 5), (1, 7), (17, 8), (5, 11), (9, 15)] {
+            // The tied partner `first` listed after `at` partners that meet later, the other
+            // tied ones right after it (in its group and the next), then the rest.
+            let mut order = far[..at].to_vec();
+            order.push(first);
+            order.extend((1..=n).filter(|&j| tied(j) && j != first));
+            order.extend(&far[at..]);
+            let entries: Vec<u32> = order.iter().map(|&j| entry(j, OWN_IMAGE)).collect();
+            let grains = (&flight[..], &counter[..], Radii::One(0.5));
+            let grain = (DVec3::ZERO, DVec3::ZERO, 0.5);
+            let (scalar, wide, eight) =
+                both_ways::<false>(grains, 0.0, &shift, &entries, false, grain, NO_EVENT);
+            let partner = |e: Event| match e.kind {
+                Kind::Pair { partner, .. } => partner as usize,
+                _ => usize::MAX,
+            };
+            assert_eq!(partner(scalar), first, "{order:?}");
+            assert_eq!(partner(wide), first, "four wide, {order:?}");
+            if let Some(eight) = eight {
+                assert_eq!(partner(eight), first, "eight wide, {order:?}");
+            }
+        }
+    }
+
     /// Crowds of grains around one, at all ages, some touching it, some partners with earlier
     /// events of their own, and a best event so far that is sometimes beaten: the four-wide
     /// tests, and where the processor runs them the eight-wide ones, must pick the scalar
