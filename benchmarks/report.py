@@ -462,6 +462,8 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
                 run = json.loads(out.strip().splitlines()[-1])
                 record[f"{side}_seconds"].append(run["seconds"])
                 record[f"{side}_pair_collisions"] = run["pair_collisions"]
+                if "pair_test_width" in run:
+                    record["pair_test_width"] = run["pair_test_width"]
     python = min(record["python_seconds"])
     record["python_events_per_second"] = tier.overhead_events / python
     if record["rust_seconds"]:
@@ -867,7 +869,10 @@ def write_report(results: dict, out: Path) -> None:
         f"Machine: {m['cpu']}, {m['usable_cpus']} usable of {m['logical_cpus']} logical CPUs; "
         f"load average at the start {', '.join(f'{x:.2f}' for x in m['load_average'] or [])} "
         "(other work on the machine lowers the rates: see the CPU share columns); "
-        f"Python {m['python']}, {m['system']}. Wall time of the whole report: {results['seconds']:.0f} s.",
+        f"Python {m['python']}, {m['system']}"
+        + (f"; the engine ran {results['overhead']['pair_test_width']} pair tests at a time"
+           if "pair_test_width" in results.get("overhead", {}) else "")
+        + f". Wall time of the whole report: {results['seconds']:.0f} s.",
         "",
         f"Every rate is measured after equilibration (B1: {tier['warmup_collisions']} pair collisions per "
         f"grain; B2: {tier['heated_warmup_collisions']}; layers: {g(tier['layer_warmup_cycles'])} drive cycles), "
