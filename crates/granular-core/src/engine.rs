@@ -1238,7 +1238,7 @@ impl Simulation {
 /// The engine for one combination of flight and roughness.
 struct Engine<'a, const GRAVITY: bool, const ROUGH: bool> {
     sim: &'a mut Simulation,
-    /// Whether the pair tests run four at a time ([`pairs_avx2`]).
+    /// Whether the pair tests run four at a time ([`pairs_avx2`]) or more.
     four_wide: bool,
     /// Whether, where they do, they run eight at a time instead ([`pairs_avx512`]).
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
@@ -1824,7 +1824,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         // Pairs. A partner whose own event comes first will predict again and find i then.
         let partners = Partners::<GRAVITY>::in_level(sim, level);
         if self.four_wide {
-            // The walk gathers the grains, then the tests take them four at a time.
+            // The walk gathers the grains, then the tests take them four or eight at a time.
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has AVX2 (and AVX-512F where `wide_tests` picks the
             // eight-wide tests), i is a grain, and every gathered entry names a grain of this
@@ -1884,12 +1884,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 let (lo, hi) = (lo.map(|x| x - reach), hi.map(|x| x + reach));
                 if self.four_wide {
                     // A large grain meets hundreds of small ones in its region: gathered, and
-                    // tested four at a time.
+                    // tested four or eight at a time.
                     #[cfg(target_arch = "x86_64")]
                     // SAFETY: the processor has what `wide_tests` asks for, and every entry
-                    // names a grain of this simulation seen at one period or none along each axis, so with an image
-                    // code below 27: a region reaches at most a largest diameter beyond the
-                    // box, and a period is at least three.
+                    // names a grain of this simulation seen at one period or none along each
+                    // axis, so with an image code below 27: a region reaches at most a largest
+                    // diameter beyond the box, and a period is at least three.
                     unsafe {
                         let tests = self.wide_tests::<true>();
                         let near = &mut self.candidates;
