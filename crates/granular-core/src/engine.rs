@@ -1885,6 +1885,11 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 if l == level {
                     continue;
                 }
+                // A partner of another grid can only be met before the best event so far in
+                // a cell that the grain's flight until then comes within reach of (the
+                // partner is in its own cell until its own next event): for a large grain
+                // among small ones a few hundred cells fewer than around its whole cell.
+                let (lo, hi) = swept_box(p, v, sim.gravity, best.time - now, lo, hi);
                 let reach = r + sim.levels.radius[l];
                 let (lo, hi) = (lo.map(|x| x - reach), hi.map(|x| x + reach));
                 if self.four_wide {
@@ -2530,6 +2535,39 @@ fn nearest_image(d: f64, length: f64) -> f64 {
     d - length * images
 }
 
+/// The box that a point at p flying at v (falling at `gravity` along z) sweeps in the next
+/// `dt`, within its cell's box [lo, hi], both widened by 10⁻⁹ σ for round-off: the point is in
+/// its cell up to round-off, so the box holds it. The cell's box where `dt` is not finite.
+#[inline]
+fn swept_box(
+    p: DVec3,
+    v: DVec3,
+    gravity: f64,
+    dt: f64,
+    lo: [f64; 3],
+    hi: [f64; 3],
+) -> ([f64; 3], [f64; 3]) {
+    const ROUND_OFF: f64 = 1e-9;
+    if !dt.is_finite() {
+        return (lo, hi);
+    }
+    let end = p + v * dt;
+    let (mut from, mut to) = (p.min(end), p.max(end));
+    if gravity != 0.0 {
+        let z = p.z + v.z * dt - 0.5 * gravity * dt * dt;
+        from.z = p.z.min(z);
+        // The top of the arc, if it comes within dt.
+        to.z = if v.z > 0.0 && v.z < gravity * dt {
+            p.z + 0.5 * v.z * v.z / gravity
+        } else {
+            p.z.max(z)
+        };
+    }
+    let lower = [0, 1, 2].map(|a| (from[a] - ROUND_OFF).max(lo[a] - ROUND_OFF));
+    let upper = [0, 1, 2].map(|a| (to[a] + ROUND_OFF).min(hi[a] + ROUND_OFF));
+    (lower, upper)
+}
+
 /// Time to leave the slab [lo, hi] for a point at x moving at v, +∞ for never, and whether it
 /// leaves through the top. A point on the wrong side by round-off leaves at once only if it is
 /// moving out; one that has just come in stays. The face ahead is chosen, and the time to it
@@ -2702,6 +2740,47 @@ fn default_kick_interval(scene: &Scene) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The box a flight sweeps holds every point of it until dt, with and without gravity,
+    /// and lies within its cell's box (up to the round-off margin); it is the cell's box
+    /// where dt is infinite.
+    #[test]
+    fn a_swept_box_holds_the_flight_and_stays_in_the_cell() {
+        let mut rng = crate::rng::Rng::new(17);
+        let mut u = |a: f64, b: f64| a + (b - a) * rng.uniform();
+        let (lo, hi) = ([2.0, -4.0, 0.0], [6.0, 0.0, f64::INFINITY]);
+        for _ in 0..20_000 {
+            let p = DVec3::new(u(2.0, 6.0), u(-4.0, 0.0), u(0.0, 9.0));
+            let v = DVec3::new(u(-3.0, 3.0), u(-3.0, 3.0), u(-3.0, 3.0));
+            let gravity = if u(0.0, 1.0) < 0.5 { 0.0 } else { u(0.5, 2.0) };
+            // The flight leaves the cell's box at dt_out, as the engine finds it; dt never
+            // exceeds it.
+            let out_along = |a: usize| match (a, gravity > 0.0) {
+                (2, true) => {
+                    leave_slab(p[a], v[a], gravity, lo[a], hi[a]).map_or(f64::INFINITY, |(t, _)| t)
+                }
+                _ => leave_face(p[a], v[a], lo[a], hi[a]).0,
+            };
+            let dt_out = (0..3).map(out_along).fold(f64::INFINITY, f64::min);
+            let dt = dt_out.min(u(0.0, 3.0));
+            let (from, to) = swept_box(p, v, gravity, dt, lo, hi);
+            for step in 0..=50 {
+                let t = dt * step as f64 / 50.0;
+                let at = p + v * t - DVec3::new(0.0, 0.0, 0.5 * gravity * t * t);
+                for a in 0..3 {
+                    assert!(
+                        from[a] <= at[a] && at[a] <= to[a],
+                        "{a}: {at} in {from:?}..{to:?}"
+                    );
+                }
+            }
+            for a in 0..3 {
+                assert!(from[a] >= lo[a] - 1e-9 && to[a] <= hi[a] + 1e-9);
+            }
+        }
+        let still = swept_box(DVec3::ONE, DVec3::ZERO, 0.0, f64::INFINITY, lo, hi);
+        assert_eq!(still, (lo, hi));
+    }
 
     #[test]
     fn every_kind_of_event_packs_into_8_bytes_and_back() {
