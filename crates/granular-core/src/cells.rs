@@ -37,7 +37,9 @@ impl Axis {
     }
 
     pub fn index(&self, x: f64) -> usize {
-        let k = ((x - self.origin) / self.width).floor();
+        // Truncation is the floor from 0 up, without the library call `floor` is on baseline
+        // x86-64.
+        let k = (x - self.origin) / self.width;
         if k < 0.0 {
             0
         } else {
@@ -804,6 +806,14 @@ impl Grid {
     }
 }
 
+/// ⌊x⌋ for |x| < 2⁶³, without the library call `f64::floor` is on baseline x86-64: the
+/// truncation, one less where it rounded a negative x up.
+#[inline(always)]
+fn floor_to_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
+}
+
 /// Up to three cells along one axis: their offsets in the cell array (index × stride) and the
 /// periodic image shift of each.
 struct Around {
@@ -822,8 +832,8 @@ impl Grid {
         for a in 0..3 {
             let axis = &self.axes[a];
             if axis.periodic {
-                first[a] = ((lo[a] - axis.origin) / axis.width).floor() as i64;
-                last[a] = ((hi[a] - axis.origin) / axis.width).floor() as i64;
+                first[a] = floor_to_i64((lo[a] - axis.origin) / axis.width);
+                last[a] = floor_to_i64((hi[a] - axis.origin) / axis.width);
             } else {
                 first[a] = axis.index(lo[a]) as i64;
                 last[a] = axis.index(hi[a]) as i64;
@@ -1072,6 +1082,32 @@ pub fn check_overlaps(scene: &Scene) -> Result<()> {
 mod tests {
     use super::*;
     use crate::neighbours::shift_code;
+
+    /// The floor without `floor`, and a cell index without it, agree with `f64::floor` at
+    /// integers, just off them on both sides, at zero of either sign, and at random values.
+    #[test]
+    fn floors_without_the_library_call_are_the_floor() {
+        let mut rng = crate::rng::Rng::new(3);
+        let mut values = vec![0.0, -0.0, 1e-300, -1e-300, 0.5, -0.5, 1e15, -1e15];
+        for k in -50..50 {
+            let x = k as f64;
+            values.extend([x, x.next_up(), x.next_down()]);
+        }
+        values.extend((0..10_000).map(|_| (rng.uniform() - 0.5) * 1e4));
+        let axis = Axis::new(-3.0, 37.0, 1.3, true);
+        for x in values {
+            assert_eq!(floor_to_i64(x), x.floor() as i64, "{x}");
+            let by_floor = ((x - axis.origin) / axis.width).floor();
+            let index = if by_floor < 0.0 {
+                0
+            } else {
+                (by_floor as usize).min(axis.count - 1)
+            };
+            assert_eq!(axis.index(x), index, "{x}");
+        }
+        assert_eq!(axis.index(f64::NEG_INFINITY), 0);
+        assert_eq!(axis.index(f64::INFINITY), axis.count - 1);
+    }
 
     /// A grid of `counts` cells of width 1 (periodic where asked) holding `n` grains, crowded
     /// into a few cells so that some hold four and more.
