@@ -1972,11 +1972,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if self.four_wide {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the processor has what `wide_tests` asks for, and every listed entry
-            // names a grain of this simulation with an image code below 27. A row that sees every neighbour at its
-            // own position (three tested rows in four at N = 10 976, nineteen in twenty at
-            // 10⁶: grains away from the faces) is tested without image shifts. A grain whose
-            // centre lies more than a list reach inside every face is such (two in three at
-            // N = 10 976, eleven in twelve at 10⁶), and is known without reading its row.
+            // names a grain of this simulation with an image code below 27. A row that sees
+            // every neighbour at its own position (three tested rows in four at N = 10 976,
+            // nineteen in twenty at 10⁶: grains away from the faces) is tested without image
+            // shifts. A grain whose centre lies more than a list reach inside every face is
+            // such (two in three at N = 10 976, eleven in twelve at 10⁶), and is known without
+            // reading its row.
             unsafe {
                 let lists = self.sim.lists.as_ref().expect("predicting from lists");
                 let tests = if lists.sees_no_image(i, self.sim.size)

@@ -76,8 +76,8 @@ fn root_tolerance_bounds_the_gap_left_at_plate_contacts() {
 /// velocities, previous collision times, kick order or species per grain, and fits 150 bytes
 /// a grain where its cells are linked, as in a gas of 10⁶ grains (a state larger than half of
 /// any last-level cache); a smaller gas files its cells' grains in rows of four slots (16 bytes
-/// a cell, 1.6 cells a grain at φ = 0.3) instead, for speed, and fits 175. Rotation, protection, heating and a second species each add their own
-/// array.
+/// a cell, 1.6 cells a grain at φ = 0.3) instead, for speed, and fits 175. Rotation,
+/// protection, heating and a second species each add their own array.
 #[test]
 fn each_grain_holds_only_what_the_scene_needs() {
     let large = Simulation::new(elastic_gas(1_000_000, 0.3, 1).unwrap()).unwrap();

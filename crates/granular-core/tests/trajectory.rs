@@ -130,7 +130,8 @@ fn sorting_grains_in_memory_leaves_the_trajectory_alone() {
 
 /// The pair tests run eight, four or one at a time as the processor allows (or as
 /// `GRANULAR_PAIR_TEST_WIDTH` asks), and every width must leave the fingerprints above: this
-/// test binary runs them again under each narrower width than the processor's own.
+/// test binary runs them again under each narrower width than the processor's own (on a
+/// processor without AVX2 there is none, and the fingerprints themselves test width 1).
 #[test]
 fn every_pair_test_width_keeps_the_trajectories() {
     if std::env::var_os("GRANULAR_PAIR_TEST_WIDTH").is_some() {
