@@ -65,6 +65,21 @@ def test_parquet_round_trip(run_snapshot, tmp_path):
     assert pq.read_table(path).column_names == snap.to_arrow().column_names
 
 
+def test_parquet_writes_are_whole_or_nothing(run_snapshot, tmp_path):
+    _, snap = run_snapshot
+    missing = tmp_path / "no" / "such" / "snap.parquet"
+    with pytest.raises(gr.WriteError, match="no/such/snap.parquet") as error:
+        snap.to_parquet(missing)
+    assert isinstance(error.value, OSError)
+    path = tmp_path / "snap.parquet"
+    snap.to_parquet(path)
+    before = path.read_bytes()
+    with pytest.raises(Exception, match="compression"):
+        snap.to_parquet(path, compression="no such codec")
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["snap.parquet"]
+
+
 def test_snapshot_equality_sees_differences(run_snapshot):
     _, snap = run_snapshot
     other = gr.Snapshot.from_arrow(snap.to_arrow())

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time as _time
 from pathlib import Path
 
+from ._files import atomic_file
 from .scene import Scene
 from .simulation import Simulation
 from .snapshot import Snapshot
@@ -54,7 +55,8 @@ def side_view(snap: Snapshot, path: str | Path, title: str | None = None) -> Pat
     fig.colorbar(circles, ax=ax, label="y / σ", fraction=0.03, pad=0.01)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path)
+    with atomic_file(path, binary=True) as handle:
+        fig.savefig(handle, format=path.suffix.lstrip(".") or "png")
     return path
 
 

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from ._files import atomic_file
+
 __all__ = ["Snapshot"]
 
 _FORMAT = "granular.snapshot/1"
@@ -236,10 +238,13 @@ class Snapshot:
 
     def to_parquet(self, path: str | PathLike, **kwargs: Any) -> None:
         """Writes the snapshot to a Parquet file (the :meth:`to_arrow` table, metadata
-        included); extra keyword arguments go to ``pyarrow.parquet.write_table``."""
+        included); extra keyword arguments go to ``pyarrow.parquet.write_table``. The file is
+        written whole or not at all: a failed write leaves an earlier file at ``path`` as it
+        was, and a path that cannot be written raises :class:`WriteError` naming it."""
         import pyarrow.parquet as pq
 
-        pq.write_table(self.to_arrow(), path, **kwargs)
+        with atomic_file(path, binary=True) as handle:
+            pq.write_table(self.to_arrow(), handle, **kwargs)
 
     @classmethod
     def read_parquet(cls, path: str | PathLike) -> "Snapshot":
