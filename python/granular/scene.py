@@ -339,7 +339,9 @@ class Scene:
         composition : number fractions of the species, one per species, summing to 1
             (optional for a single species).
         positions, velocities : optional (n, 3) arrays in σ and √(gσ) placing grains by hand
-            above the plate (velocities default to zero; all grains of species 0).
+            above the plate (velocities default to zero; all grains of species 0). The drive's
+            frequency still comes from ``f_star`` and ``depth``; the scene's :attr:`depth`
+            and :attr:`f_star` then describe the grains placed (Σσᵢ³/area), not ``depth``.
 
         Reference grains start on a jittered lattice just above the plate; a mixture starts
         from random non-overlapping positions (largest grains first). All fall onto the plate
@@ -674,7 +676,8 @@ class Scene:
 
     @property
     def depth(self) -> float | None:
-        """Layer depth N in σ: as given to :meth:`vibrated_layer`, or else the grain volume
+        """Layer depth N in σ: as given to :meth:`vibrated_layer`, or else (grains placed by
+        hand with ``positions=`` or :meth:`with_grains`, or another preset) the grain volume
         per unit plate area in units of the reference grain's, Σσᵢ³/area (n/area for
         reference grains; None without a plate)."""
         if not self.has_plate:

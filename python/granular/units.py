@@ -246,7 +246,8 @@ def drive_from_amplitude(amplitude: float, frequency: float, depth: float | None
 def drive_from_vmax(v_max: float, frequency: float | None = None, depth: float | None = None, *,
                     a_max: float | None = None) -> Drive:
     """The drive of largest plate velocity V_max = 2πAf (√(gσ)) and either ``frequency`` f
-    (1/√(σ/g)) or largest acceleration ``a_max`` = A(2πf)² (g), so that f = a_max/(2πV_max)."""
+    (1/√(σ/g)) or largest acceleration ``a_max`` = A(2πf)² (g), so that f = a_max/(2πV_max).
+    ``depth``, the layer depth N in grain diameters, is needed only for the drive's f*."""
     v_max = _non_negative("v_max", v_max)
     if (frequency is None) == (a_max is None):
         raise ValueError("drive_from_vmax() takes exactly one of frequency= or a_max=")
