@@ -60,8 +60,8 @@ pub enum Kind {
     },
 }
 
-/// A grain's next event as the engine reads it; it is stored as a [`PackedKind`] and the
-/// flight record's `event_time`.
+/// A grain's next event as the engine reads it; it is stored as a [`PackedKind`] in the
+/// grain's queue [`Tag`] and the flight record's `event_time`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub time: f64,
@@ -85,7 +85,7 @@ const NOTHING: u32 = u32::MAX;
 const _: () = assert!(crate::scene::MAX_GRAINS <= CROSS as usize);
 
 /// A [`Kind`] in 8 bytes instead of 12, as one is stored for every grain: `partner` holds the
-/// partner's place in a pair event and a tag above every place otherwise; `word` holds the
+/// partner's place in a pair event and a value above every place otherwise; `word` holds the
 /// partner's collision counter, or twice the axis plus 1 at the high end for a side wall or a
 /// cell crossing.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -111,6 +111,26 @@ impl From<Kind> for PackedKind {
             Kind::Nothing => (NOTHING, 0),
         };
         PackedKind { partner, word }
+    }
+}
+
+/// What the queue carries for each grain beside its event time: the kind of its stored event
+/// and its collision counter. An event's bookkeeping (its kind, the partner's counter, the
+/// re-scheduling of both grains and of a partner a prediction finds) then reads one cache line
+/// a grain, the queue's, instead of three.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct Tag {
+    kind: PackedKind,
+    /// Bumped whenever the grain's velocity changes; invalidates partners' predictions.
+    counter: u32,
+}
+
+impl Default for Tag {
+    fn default() -> Tag {
+        Tag {
+            kind: NO_EVENT.kind.into(),
+            counter: 0,
+        }
     }
 }
 
@@ -266,8 +286,6 @@ pub struct Grains {
     pub flight: Vec<Flight>,
     /// Angular velocity (empty in a smooth scene).
     pub angular_velocity: Vec<DVec3>,
-    /// Bumped whenever the grain's velocity changes; invalidates partners' predictions.
-    pub counter: Vec<u32>,
     /// Time of the grain's previous collision, for collapse protection (empty in a run
     /// without it: t_c and the model stay as the scene set them).
     pub last_collision: Vec<f64>,
@@ -277,25 +295,6 @@ pub struct Grains {
     pub species: Vec<u16>,
     /// Which neighbour grid (size class) the grain lives in (empty where there is one grid).
     pub level: Vec<u8>,
-}
-
-impl Grains {
-    /// The grain at place k has changed velocity (a kick or a collision): predictions of
-    /// partners with it are stale.
-    #[inline]
-    fn changed_velocity(&mut self, k: usize) {
-        self.counter[k] = self.counter[k].wrapping_add(1);
-    }
-
-    /// The grain at place k has changed velocity in a collision now: predictions of partners
-    /// with it are stale, and collapse protection dates its last collision.
-    #[inline]
-    fn collided(&mut self, k: usize, now: f64) {
-        self.changed_velocity(k);
-        if let Some(t) = self.last_collision.get_mut(k) {
-            *t = now;
-        }
-    }
 }
 
 /// Neighbour grids by size class: grains of very different sizes live in grids of their own
@@ -448,7 +447,6 @@ pub struct Simulation {
     /// Per-grain state by storage place, which follows position (see `sort_in_memory`); a
     /// grain's id is its index in the scene.
     grains: Grains,
-    events: Vec<PackedKind>,
     /// Place of each grain id (the queue holds the id of the grain at each place).
     place_of: Vec<u32>,
     /// Event count at which grains are next sorted in memory, and the events between sorts.
@@ -457,7 +455,8 @@ pub struct Simulation {
     /// Grain events processed at the present instant without time moving on, over calls, so
     /// that a run in chunks still recognises a jam.
     same_instant: u64,
-    queue: EventQueue,
+    /// Each grain's next event time, with its event's kind and collision counter.
+    queue: EventQueue<Tag>,
     levels: Levels,
     /// Neighbour lists, where the scene asks for them instead of the cells' 27-cell walk.
     lists: Option<NeighbourLists>,
@@ -534,7 +533,6 @@ impl Simulation {
             } else {
                 Vec::new()
             },
-            counter: vec![0; n],
             last_collision: Vec::new(),
             level: Vec::new(),
             species: if scene.species.len() == 1 {
@@ -593,12 +591,11 @@ impl Simulation {
         };
         let mut sim = Simulation {
             grains,
-            events: vec![NO_EVENT.kind.into(); n],
             place_of: (0..n as u32).collect(),
             next_sort: sort_every,
             sort_every,
             same_instant: 0,
-            queue: EventQueue::new(n),
+            queue: EventQueue::new(n, Tag::default()),
             levels,
             lists: None,
             now: 0.0,
@@ -794,16 +791,9 @@ impl Simulation {
         let g = &mut self.grains;
         gather(&mut g.flight, &old_of_new);
         gather(&mut g.angular_velocity, &old_of_new);
-        gather(&mut g.counter, &old_of_new);
         gather(&mut g.last_collision, &old_of_new);
         gather(&mut g.species, &old_of_new);
         gather(&mut g.level, &old_of_new);
-        gather(&mut self.events, &old_of_new);
-        for e in &mut self.events {
-            if e.partner < CROSS {
-                e.partner = new_of_old[e.partner as usize];
-            }
-        }
         for grid in &mut self.levels.grids {
             grid.relabel(&new_of_old);
         }
@@ -811,6 +801,11 @@ impl Simulation {
             lists.relabel(&old_of_new, &new_of_old);
         }
         self.queue.relabel(&new_of_old);
+        for tag in self.queue.tags_mut() {
+            if tag.kind.partner < CROSS {
+                tag.kind.partner = new_of_old[tag.kind.partner as usize];
+            }
+        }
         for (place, id) in self.queue.ids().enumerate() {
             self.place_of[id as usize] = place as u32;
         }
@@ -1099,7 +1094,31 @@ impl Simulation {
     fn event(&self, k: usize) -> Event {
         Event {
             time: self.grains.flight[k].event_time,
-            kind: self.events[k].kind(),
+            kind: self.queue.tag(k).kind.kind(),
+        }
+    }
+
+    /// The collision counter of the grain at place k.
+    #[inline(always)]
+    fn counter(&self, k: usize) -> u32 {
+        self.queue.tag(k).counter
+    }
+
+    /// The grain at place k has changed velocity (a kick or a collision): predictions of
+    /// partners with it are stale.
+    #[inline]
+    fn changed_velocity(&mut self, k: usize) {
+        let counter = &mut self.queue.tag_mut(k).counter;
+        *counter = counter.wrapping_add(1);
+    }
+
+    /// The grain at place k has changed velocity in a collision now: predictions of partners
+    /// with it are stale, and collapse protection dates its last collision.
+    #[inline]
+    fn collided(&mut self, k: usize) {
+        self.changed_velocity(k);
+        if let Some(t) = self.grains.last_collision.get_mut(k) {
+            *t = self.now;
         }
     }
 
@@ -1107,7 +1126,7 @@ impl Simulation {
     /// grain's flight record, where the pair tests of its neighbours find it.
     #[inline]
     fn store_event(&mut self, k: usize, event: Event) {
-        self.events[k] = event.kind.into();
+        self.queue.tag_mut(k).kind = event.kind.into();
         self.grains.flight[k].event_time = event.time;
     }
 
@@ -1193,13 +1212,11 @@ impl Simulation {
         let g = &self.grains;
         let grains = size(&g.flight)
             + size(&g.angular_velocity)
-            + size(&g.counter)
             + size(&g.last_collision)
             + size(&g.species)
             + size(&g.level);
         let cells: usize = self.levels.grids.iter().map(Grid::bytes).sum();
         let total = grains
-            + size(&self.events)
             + size(&self.place_of)
             + self.queue.bytes()
             + cells
@@ -1459,7 +1476,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 self.rebuild(i);
                 continue;
             }
-            match self.sim.events[i].kind() {
+            match self.sim.queue.tag(i).kind.kind() {
                 Kind::Pair {
                     partner,
                     partner_counter,
@@ -1468,7 +1485,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     if let Some(lists) = &self.sim.lists {
                         lists.prefetch_row(j);
                     }
-                    if self.sim.grains.counter[j] == partner_counter {
+                    if self.sim.counter(j) == partner_counter {
                         self.collide_pair(i, j);
                         self.predict(i);
                         self.predict(j);
@@ -1499,7 +1516,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     fn prefetch_upcoming(&self) {
         let sim = &*self.sim;
         let [next, second, third, fourth] = sim.queue.upcoming::<4>();
-        let partner = |k: usize| match sim.events[k].kind() {
+        let partner = |k: usize| match sim.queue.tag(k).kind.kind() {
             Kind::Pair { partner, .. } => Some(partner as usize),
             _ => None,
         };
@@ -1549,16 +1566,14 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
     }
 
-    /// The first step towards grain k's neighbours: its flight record, counter, event and
-    /// queue entry, and its list's row or else its cell (asked of every grid while its level is
-    /// on its way).
+    /// The first step towards grain k's neighbours: its flight record, its queue entry (which
+    /// holds its event and counter), and its list's row or else its cell (asked of every grid
+    /// while its level is on its way).
     #[inline]
     fn prefetch_records(&self, k: usize) {
         let sim = &*self.sim;
         let g = &sim.grains;
         prefetch(&g.flight[k]);
-        prefetch(&g.counter[k]);
-        prefetch(&sim.events[k]);
         sim.queue.prefetch(k);
         let grids = &sim.levels.grids;
         if grids.len() > 1 {
@@ -1636,8 +1651,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             let impulse = xi / (inv_mi * inv_mj).sqrt();
             g.flight[i].velocity += impulse * inv_mi;
             g.flight[j].velocity -= impulse * inv_mj;
-            g.changed_velocity(i);
-            g.changed_velocity(j);
+            self.sim.changed_velocity(i);
+            self.sim.changed_velocity(j);
             kicked.push(i);
             kicked.push(j);
         }
@@ -2079,7 +2094,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             Kind::Pair {
                 partner,
                 partner_counter,
-            } => sim.grains.counter[partner as usize] != partner_counter,
+            } => sim.counter(partner as usize) != partner_counter,
             _ => false,
         };
         if stale {
@@ -2198,8 +2213,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             g.angular_velocity[i] += out.dw1;
             g.angular_velocity[j] += out.dw2;
         }
-        g.collided(i, sim.now);
-        g.collided(j, sim.now);
+        sim.collided(i);
+        sim.collided(j);
         sim.counters.pair_collisions += 1;
         sim.counters.protected_collisions += elastic as u64;
     }
@@ -2219,7 +2234,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         if ROUGH {
             g.angular_velocity[i] += out.dw1;
         }
-        g.collided(i, sim.now);
+        sim.collided(i);
         sim.counters.protected_collisions += elastic as u64;
     }
 
@@ -2254,7 +2269,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             sim.grains.flight[i].velocity.z = up + rest;
             sim.counters.resting_lifts += 1;
             if approach >= 0.0 {
-                sim.grains.collided(i, sim.now);
+                sim.collided(i);
             }
         }
         sim.counters.plate_collisions += 1;
@@ -2397,7 +2412,7 @@ fn entry_if_near(
 #[derive(Clone, Copy)]
 struct Partners<'a, const GRAVITY: bool> {
     flight: &'a [Flight],
-    counter: &'a [u32],
+    queue: &'a EventQueue<Tag>,
     radii: Radii<'a>,
     now: f64,
     gravity: f64,
@@ -2446,7 +2461,7 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
     fn with_radii(sim: &'a Simulation, one_size: bool, radius: f64) -> Self {
         Partners {
             flight: &sim.grains.flight,
-            counter: &sim.grains.counter,
+            queue: &sim.queue,
             radii: if one_size {
                 Radii::One(radius)
             } else {
@@ -2472,6 +2487,12 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
             v.z -= self.gravity * dt;
         }
         (p, v)
+    }
+
+    /// The collision counter of grain j.
+    #[inline(always)]
+    fn counter(&self, j: usize) -> u32 {
+        self.queue.tag(j).counter
     }
 
     /// A grain (at p with velocity v and radius r, now) against another, j, seen at the
@@ -2513,7 +2534,7 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
                 time: t,
                 kind: Kind::Pair {
                     partner: j as u32,
-                    partner_counter: self.counter[j],
+                    partner_counter: self.counter(j),
                 },
             };
         }
@@ -2786,6 +2807,8 @@ mod tests {
     #[test]
     fn every_kind_of_event_packs_into_8_bytes_and_back() {
         assert_eq!(std::mem::size_of::<PackedKind>(), 8);
+        // With the counter, 12 bytes: the queue's record of a grain stays at 32.
+        assert_eq!(std::mem::size_of::<Tag>(), 12);
         let last_place = crate::scene::MAX_GRAINS as u32 - 1;
         let mut kinds = vec![
             Kind::Nothing,

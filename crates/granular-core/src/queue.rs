@@ -47,10 +47,12 @@ const NEAR_LIMIT: usize = 64;
 const BLOCK_GRAINS: usize = 6;
 
 /// What the queue keeps of a grain, in one record so that re-scheduling a grain, and opening
-/// the bucket it is entered in, read one cache line of it instead of one for each field.
+/// the bucket it is entered in, read one cache line of it instead of one for each field. The
+/// owner's tag rides along: what the owner reads of a grain whenever it re-schedules it then
+/// comes in the same line. Two records share a line and none straddles two.
 #[derive(Debug, Clone, Copy)]
-#[repr(C, align(16))]
-struct Slot {
+#[repr(C, align(32))]
+struct Slot<T> {
     /// Its event time.
     time: f64,
     /// Its id, which breaks ties.
@@ -58,6 +60,8 @@ struct Slot {
     /// Where its entry is: [`NEAR`], [`FAR`] or its bucket's index. Any other entry that names
     /// the grain is stale.
     at: u32,
+    /// The owner's record of the grain; the queue never reads it.
+    tag: T,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -110,12 +114,18 @@ enum Holder {
     Far,
 }
 
-/// A queue of the grains' next events, by where each grain is stored.
+/// A queue of the grains' next events, by where each grain is stored, each with a tag of type
+/// `T` that the owner reads and writes and the queue only carries (and moves with the grain
+/// in [`relabel`](Self::relabel)).
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(into = "Pending", try_from = "Pending")]
-pub struct EventQueue {
-    /// Each grain's time, id and entry, by storage place.
-    slots: Vec<Slot>,
+#[serde(into = "Pending<T>", try_from = "Pending<T>")]
+#[serde(bound(
+    serialize = "T: Copy + Serialize",
+    deserialize = "T: Copy + Deserialize<'de>"
+))]
+pub struct EventQueue<T: Copy> {
+    /// Each grain's time, id, entry and tag, by storage place.
+    slots: Vec<Slot<T>>,
     /// Each bucket's block; a power of two of them, used round the calendar.
     buckets: Vec<Block>,
     /// Blocks that filled, chained from their bucket's block; `free` lists those unused.
@@ -138,19 +148,21 @@ pub struct EventQueue {
     near_limit: usize,
 }
 
-/// What a queue is, stored: the event time and id of each grain. The calendar is rebuilt from
-/// them, so a stored queue never disagrees with itself.
+/// What a queue is, stored: the event time, id and tag of each grain. The calendar is rebuilt
+/// from them, so a stored queue never disagrees with itself.
 #[derive(Serialize, Deserialize)]
-struct Pending {
+struct Pending<T> {
     time: Vec<f64>,
     id: Vec<u32>,
+    tag: Vec<T>,
 }
 
-impl From<EventQueue> for Pending {
-    fn from(q: EventQueue) -> Pending {
+impl<T: Copy> From<EventQueue<T>> for Pending<T> {
+    fn from(q: EventQueue<T>) -> Pending<T> {
         Pending {
             time: q.slots.iter().map(|s| s.time).collect(),
             id: q.slots.iter().map(|s| s.id).collect(),
+            tag: q.slots.iter().map(|s| s.tag).collect(),
         }
     }
 }
@@ -158,36 +170,47 @@ impl From<EventQueue> for Pending {
 /// A stored queue is laid out only if it can be: a time and an id for each grain, and no
 /// time that is not a number (which no order holds), so that a damaged file is refused by
 /// name instead of breaking the calendar as it is rebuilt.
-impl TryFrom<Pending> for EventQueue {
+impl<T: Copy> TryFrom<Pending<T>> for EventQueue<T> {
     type Error = String;
 
-    fn try_from(p: Pending) -> Result<EventQueue, String> {
-        if p.time.len() != p.id.len() {
+    fn try_from(p: Pending<T>) -> Result<EventQueue<T>, String> {
+        if p.time.len() != p.id.len() || p.time.len() != p.tag.len() {
             return Err(format!(
-                "the event queue holds {} times and {} ids",
+                "the event queue holds {} times, {} ids and {} tags",
                 p.time.len(),
-                p.id.len()
+                p.id.len(),
+                p.tag.len()
             ));
         }
         if let Some(i) = p.time.iter().position(|t| t.is_nan()) {
             return Err(format!("the event queue's time {i} is not a number"));
         }
-        Ok(EventQueue::with_times(p.time, p.id))
+        Ok(EventQueue::with_times(p.time, p.id, p.tag))
     }
 }
 
-impl EventQueue {
-    /// A queue of `n` grains with ids 0, 1, …, all scheduled at +∞.
-    pub fn new(n: usize) -> EventQueue {
-        EventQueue::with_times(vec![f64::INFINITY; n], (0..n as u32).collect())
+impl<T: Copy> EventQueue<T> {
+    /// A queue of `n` grains with ids 0, 1, …, all scheduled at +∞, each tagged `tag`.
+    pub fn new(n: usize, tag: T) -> EventQueue<T> {
+        EventQueue::with_times(
+            vec![f64::INFINITY; n],
+            (0..n as u32).collect(),
+            vec![tag; n],
+        )
     }
 
-    fn with_times(time: Vec<f64>, id: Vec<u32>) -> EventQueue {
+    fn with_times(time: Vec<f64>, id: Vec<u32>, tag: Vec<T>) -> EventQueue<T> {
         let buckets = (time.len() / 4).max(16).next_power_of_two();
         let slots = time
             .into_iter()
             .zip(id)
-            .map(|(time, id)| Slot { time, id, at: NONE })
+            .zip(tag)
+            .map(|((time, id), tag)| Slot {
+                time,
+                id,
+                at: NONE,
+                tag,
+            })
             .collect();
         let mut q = EventQueue {
             slots,
@@ -308,6 +331,23 @@ impl EventQueue {
     /// Ids of the grains by place.
     pub fn ids(&self) -> impl ExactSizeIterator<Item = u32> + '_ {
         self.slots.iter().map(|s| s.id)
+    }
+
+    /// The tag of the grain at place i.
+    #[inline(always)]
+    pub fn tag(&self, i: usize) -> &T {
+        &self.slots[i].tag
+    }
+
+    /// The tag of the grain at place i, to change.
+    #[inline(always)]
+    pub fn tag_mut(&mut self, i: usize) -> &mut T {
+        &mut self.slots[i].tag
+    }
+
+    /// The tags by place, to change.
+    pub fn tags_mut(&mut self) -> impl ExactSizeIterator<Item = &mut T> + '_ {
+        self.slots.iter_mut().map(|s| &mut s.tag)
     }
 
     /// Re-schedules grain `i` at time `t`. Kept out of line: one copy serves every caller,
@@ -580,9 +620,18 @@ mod tests {
     use crate::rng::Rng;
     use std::collections::BTreeSet;
 
+    /// A grain's record with a tag of up to 16 bytes is 32 bytes, two to a cache line, and
+    /// none straddles two lines.
+    #[test]
+    fn a_record_with_its_tag_is_half_a_cache_line() {
+        assert_eq!(std::mem::size_of::<Slot<[u32; 3]>>(), 32);
+        assert_eq!(std::mem::align_of::<Slot<[u32; 3]>>(), 32);
+        assert_eq!(std::mem::size_of::<Slot<[u32; 4]>>(), 32);
+    }
+
     #[test]
     fn pops_in_time_order_with_ties_by_index() {
-        let mut q = EventQueue::new(6);
+        let mut q = EventQueue::new(6, ());
         for (i, t) in [3.0, 1.0, 2.0, 1.0, 5.0, 0.5].iter().enumerate() {
             q.schedule(i, *t);
         }
@@ -599,7 +648,7 @@ mod tests {
 
     #[test]
     fn rescheduling_earlier_and_later_keeps_the_minimum() {
-        let mut q = EventQueue::new(100);
+        let mut q = EventQueue::new(100, ());
         for i in 0..100 {
             q.schedule(i, ((i * 37) % 100) as f64);
         }
@@ -616,7 +665,7 @@ mod tests {
     fn pops_exactly_as_an_ordered_set_does() {
         let n = 500;
         let mut rng = Rng::new(7);
-        let mut q = EventQueue::new(n);
+        let mut q = EventQueue::new(n, ());
         let mut place_of: Vec<usize> = (0..n).collect();
         let mut time_of = vec![f64::INFINITY; n];
         let mut set: BTreeSet<(u64, usize)> = BTreeSet::new();
@@ -626,7 +675,7 @@ mod tests {
         };
         let set_time = |set: &mut BTreeSet<(u64, usize)>,
                         time_of: &mut Vec<f64>,
-                        q: &mut EventQueue,
+                        q: &mut EventQueue<()>,
                         place_of: &[usize],
                         id: usize,
                         t: f64| {
@@ -706,7 +755,7 @@ mod tests {
     fn a_bucket_of_equal_times_pops_in_order_with_grains_taken_from_its_middle() {
         let n = 3000;
         let mut rng = Rng::new(5);
-        let mut q = EventQueue::new(n);
+        let mut q = EventQueue::new(n, ());
         let mut set: BTreeSet<(u64, usize)> = BTreeSet::new();
         let mut time_of = vec![1.0f64; n];
         for i in 0..n {
@@ -714,7 +763,7 @@ mod tests {
             set.insert((1.0f64.to_bits(), i));
         }
         let mut first = set.first().copied();
-        let mut reschedule = |q: &mut EventQueue, time_of: &mut [f64], i: usize, t: f64| {
+        let mut reschedule = |q: &mut EventQueue<()>, time_of: &mut [f64], i: usize, t: f64| {
             set.remove(&(time_of[i].to_bits(), i));
             set.insert((t.to_bits(), i));
             time_of[i] = t;
@@ -745,7 +794,7 @@ mod tests {
         // Few enough that the opened bucket, stale entries and all, stays under the size that
         // rebuilds the calendar (which would clear them).
         let n = 40;
-        let mut q = EventQueue::new(n);
+        let mut q = EventQueue::new(n, ());
         let mut rng = Rng::new(3);
         // Grain 0 at time 0 sets the current bucket; the rest share a bucket ahead, far more
         // of them than a block holds.
@@ -791,15 +840,17 @@ mod tests {
 
     #[test]
     fn a_stored_queue_reads_back_in_the_same_order() {
-        let mut q = EventQueue::new(50);
+        let mut q = EventQueue::new(50, 0u32);
         for i in 0..50 {
             q.schedule(i, ((i * 13) % 17) as f64 * 0.25);
+            *q.tag_mut(i) = 7 * i as u32;
         }
-        let mut copy: EventQueue =
+        let mut copy: EventQueue<u32> =
             serde_json::from_str(&serde_json::to_string(&q).unwrap()).unwrap();
         for _ in 0..50 {
             let (i, t) = q.peek().unwrap();
             assert_eq!(copy.peek(), Some((i, t)));
+            assert_eq!(*copy.tag(i), 7 * i as u32);
             q.schedule(i, f64::INFINITY);
             copy.schedule(i, f64::INFINITY);
         }
@@ -809,12 +860,15 @@ mod tests {
     /// refused as it is read, not laid out into a calendar that breaks.
     #[test]
     fn a_stored_queue_that_does_not_fit_together_is_refused() {
-        let short = serde_json::from_str::<EventQueue>(r#"{"time": [1.0, 2.0], "id": [0]}"#);
+        let short = serde_json::from_str::<EventQueue<u32>>(
+            r#"{"time": [1.0, 2.0], "id": [0], "tag": [5, 6]}"#,
+        );
         let message = short.expect_err("refused").to_string();
-        assert!(message.contains("2 times and 1 ids"), "{message}");
+        assert!(message.contains("2 times, 1 ids and 2 tags"), "{message}");
         let nan = EventQueue::try_from(Pending {
             time: vec![1.0, f64::NAN],
             id: vec![0, 1],
+            tag: vec![(), ()],
         });
         assert_eq!(
             nan.err().as_deref(),
@@ -830,7 +884,7 @@ mod tests {
         const K: usize = 4;
         let n = 2000;
         let mut rng = Rng::new(11);
-        let mut q = EventQueue::new(n);
+        let mut q = EventQueue::new(n, ());
         for i in 0..n {
             q.schedule(i, 10.0 * rng.uniform());
         }

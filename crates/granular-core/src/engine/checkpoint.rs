@@ -36,7 +36,7 @@ const MAGIC: [u8; 8] = *b"GRANCKPT";
 
 /// Version of the layout and of the serialised state; a file of another version is refused.
 /// It changes whenever a stored type does.
-const FORMAT_VERSION: u32 = 11;
+const FORMAT_VERSION: u32 = 12;
 
 const HEADER: usize = 44;
 
@@ -106,7 +106,6 @@ impl Simulation {
         let dated = if self.protects() { n } else { 0 };
         for (name, len, expected) in [
             ("angular velocities", g.angular_velocity.len(), spins),
-            ("collision counters", g.counter.len(), n),
             ("last collision times", g.last_collision.len(), dated),
             (
                 "species",
@@ -118,7 +117,6 @@ impl Simulation {
                 g.level.len(),
                 if self.levels.grids.len() > 1 { n } else { 0 },
             ),
-            ("events", self.events.len(), n),
             ("ids by place", self.queue.ids().len(), n),
             ("places by id", self.place_of.len(), n),
             (
@@ -156,7 +154,8 @@ impl Simulation {
         if let Some(lists) = &self.lists {
             lists.check(n)?;
         }
-        for (i, packed) in self.events.iter().enumerate() {
+        for i in 0..n {
+            let packed = &self.queue.tag(i).kind;
             let e = self.event(i);
             // A tag or word that no event packs to is as wrong as an event that does not fit.
             let fits = PackedKind::from(e.kind) == *packed

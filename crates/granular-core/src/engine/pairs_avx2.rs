@@ -226,7 +226,7 @@ unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
                 time: t[k],
                 kind: Kind::Pair {
                     partner: j[k] as u32,
-                    partner_counter: partners.counter[j[k]],
+                    partner_counter: partners.counter(j[k]),
                 },
             };
         }
@@ -258,15 +258,16 @@ pub(super) unsafe fn all_own_images(entries: &[u32]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::NO_EVENT;
+    use crate::engine::{Tag, NO_EVENT};
     use crate::neighbours::{entry, image_shifts};
+    use crate::queue::EventQueue;
     use crate::rng::Rng;
 
     /// The event the scalar loop picks from `entries`, the event the four-wide tests pick, and
     /// where the processor runs them the event the eight-wide tests pick, at time 0 among
     /// grains of these flights, counters and radii.
     fn both_ways<const GRAVITY: bool>(
-        (flight, counter, radii): (&[Flight], &[u32], Radii<'_>),
+        (flight, queue, radii): (&[Flight], &EventQueue<Tag>, Radii<'_>),
         gravity: f64,
         shift: &[DVec3; 32],
         entries: &[u32],
@@ -276,7 +277,7 @@ mod tests {
     ) -> (Event, Event, Option<Event>) {
         let partners = &Partners::<GRAVITY> {
             flight,
-            counter,
+            queue,
             radii,
             now: 0.0,
             gravity,
@@ -369,7 +370,7 @@ mod tests {
                 event_time: f64::INFINITY,
             })
             .collect();
-        let counter = vec![0u32; n + 1];
+        let queue = EventQueue::new(n + 1, Tag::default());
         let far: Vec<usize> = (1..=n).filter(|&j| !tied(j)).collect();
         for (first, at) in [(5, 0), (9, 3), (13, 5), (1, 7), (17, 8), (5, 11), (9, 15)] {
             // The tied partner `first` listed after `at` partners that meet later, the other
@@ -379,7 +380,7 @@ mod tests {
             order.extend((1..=n).filter(|&j| tied(j) && j != first));
             order.extend(&far[at..]);
             let entries: Vec<u32> = order.iter().map(|&j| entry(j, OWN_IMAGE)).collect();
-            let grains = (&flight[..], &counter[..], Radii::One(0.5));
+            let grains = (&flight[..], &queue, Radii::One(0.5));
             let grain = (DVec3::ZERO, DVec3::ZERO, 0.5);
             let (scalar, wide, eight) =
                 both_ways::<false>(grains, 0.0, &shift, &entries, false, grain, NO_EVENT);
@@ -436,7 +437,10 @@ mod tests {
                     },
                 })
                 .collect();
-            let counter: Vec<u32> = (0..=n as u32).map(|k| k * 7).collect();
+            let mut queue = EventQueue::new(n + 1, Tag::default());
+            for k in 0..=n {
+                queue.tag_mut(k).counter = 7 * k as u32;
+            }
             // Every grain a species of its own size, or all one size.
             let species: Vec<u16> = (0..=n as u16).collect();
             let sizes: Vec<f64> = (0..=n).map(|_| u(0.3, 0.6)).collect();
@@ -460,7 +464,7 @@ mod tests {
                 }
             };
             for gravity in [0.0, 1.0] {
-                let grains = (&flight[..], &counter[..], radii);
+                let grains = (&flight[..], &queue, radii);
                 let grain = (p, v, r);
                 let (scalar, wide, eight) = if gravity == 0.0 {
                     both_ways::<false>(grains, gravity, &shift, &entries, shifted, grain, start)

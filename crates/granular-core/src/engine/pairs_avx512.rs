@@ -244,7 +244,7 @@ unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
                 )),
                 kind: Kind::Pair {
                     partner: j[k] as u32,
-                    partner_counter: partners.counter[j[k]],
+                    partner_counter: partners.counter(j[k]),
                 },
             };
         }
