@@ -160,3 +160,25 @@ def test_native_layer_rejects_non_float64_arrays():
         native.with_grains(np.zeros((2, 3), dtype=np.int64))
     with pytest.raises(ValueError, match="positions"):
         native.with_grains(np.zeros((2, 4)))
+
+
+def test_a_misspelt_field_of_a_scene_text_is_refused_by_name():
+    text = gr.Scene.heated_gas(n=200, packing_fraction=0.1, restitution=0.8, seed=1).to_toml()
+    with pytest.raises(gr.SceneError, match="heatng"):
+        gr.Scene.from_toml(text.replace("[heating]", "[heatng]", 1))
+
+
+@pytest.mark.parametrize("change, name", [
+    ({"cycle": 1, "gamma": 1e10}, "drive.amplitude"),
+    ({"cycle": 1, "frequency": 1e300}, "drive.frequency"),
+])
+def test_a_schedule_that_would_leave_an_impossible_drive_is_refused_before_running(change, name):
+    layer = gr.Scene.vibrated_layer(lx=6, ly=6, depth=1)
+    with pytest.raises(gr.SceneError, match=re.escape(name)):
+        layer.with_schedule([change])
+
+
+def test_a_cylinder_too_narrow_for_the_starting_lattice_names_its_diameter():
+    with pytest.raises(gr.SceneError) as error:
+        gr.Scene.vibrated_layer(container="cylinder", diameter=3.0, depth=1)
+    assert_names(error, "diameter", "3")

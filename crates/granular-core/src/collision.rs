@@ -25,6 +25,7 @@ use crate::error::{check_non_negative, check_positive, check_range, Result};
 /// How the normal restitution depends on the normal impact speed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(deny_unknown_fields)]
 pub enum RestitutionLaw {
     /// e = e0 at every speed.
     Constant,
@@ -34,6 +35,7 @@ pub enum RestitutionLaw {
 
 /// Material parameters of one kind of contact (grain–grain or grain–wall).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Material {
     /// e0: normal restitution at high impact speed, in [0, 1].
     pub restitution: f64,

@@ -736,6 +736,14 @@ impl Simulation {
         self.tc_model && self.contact_time > 0.0
     }
 
+    /// Whether the clock's origin moves on by whole drive periods before an event at local
+    /// time t: past [`REORIGIN_AFTER`], and past one period, so that a move is never of none
+    /// (a drive slower than 1/1024 would otherwise be moved by nothing, again and again).
+    #[inline]
+    fn reorigin_due(&self, t: f64) -> bool {
+        t > REORIGIN_AFTER && self.plate.is_none_or(|m| t >= m.drive.period())
+    }
+
     /// A grain resting on the plate leaves it at this speed, so its next contact comes no
     /// sooner than t_c even when the plate accelerates upwards at its fastest.
     fn update_rest_speed(&mut self) {
@@ -833,16 +841,7 @@ impl Simulation {
 
     /// The drive after a change, or None if the change leaves the drive alone.
     fn changed_drive(&self, change: &Change) -> Option<Drive> {
-        let mut d = self.plate?.drive;
-        match change.set {
-            Setting::Gamma(gamma) => d = d.with_gamma(gamma, self.gravity),
-            Setting::Frequency(f) => d.frequency = f,
-            Setting::SubharmonicAmplitude(a2) => d.subharmonic_amplitude = a2,
-            Setting::PhaseShift(phi) => d.phase_shift = phi,
-            Setting::Modulation(m) => d.modulation = (m.depth > 0.0).then_some(m),
-            _ => return None,
-        }
-        Some(d)
+        self.plate?.drive.with_setting(&change.set, self.gravity)
     }
 
     /// Local time of the next kick or schedule change (+∞ if none).
@@ -1414,11 +1413,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 unreachable!("a validated scene has grains, and each keeps one queue entry");
             };
             let global = self.sim.next_global_time();
-            if global <= t && global <= until_local {
+            // No kick and no schedule entry is at +∞: with no grain event either, the run ends.
+            if global <= t && global <= until_local && global < f64::INFINITY {
                 if done >= max_events {
                     return Ok(Progress::EventBudgetUsed);
                 }
-                if global > REORIGIN_AFTER {
+                if self.sim.reorigin_due(global) {
                     let shift = self.reorigin(global);
                     until_local -= shift;
                     continue;
@@ -1453,7 +1453,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             } else {
                 self.sim.same_instant = 0;
             }
-            if t > REORIGIN_AFTER {
+            if self.sim.reorigin_due(t) {
                 let shift = self.reorigin(t);
                 until_local -= shift;
                 continue;
@@ -1795,7 +1795,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
 
         // A cylinder's wall: horizontal flight is straight even under gravity.
         if let Some((cx, cy, radius)) = sim.cylinder {
-            if let Some(dt) = leave_circle(p.x - cx, p.y - cy, v.x, v.y, radius - r) {
+            let slack = sim.root_tolerance;
+            if let Some(dt) = leave_circle(p.x - cx, p.y - cy, v.x, v.y, radius - r, slack) {
                 if now + dt < best.time {
                     best = Event {
                         time: now + dt,
@@ -2337,7 +2338,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let (dx, dy) = (f.position.x - cx, f.position.y - cy);
         let d = (dx * dx + dy * dy).sqrt();
         let outward = DVec3::new(dx / d, dy / d, 0.0);
-        if d == 0.0 || f.velocity.dot(outward) <= 0.0 {
+        // Moving out by the prediction's own test (`leave_circle`), so that a grain it takes
+        // at the wall is not sent back to it at the same instant.
+        if d == 0.0 || dx * f.velocity.x + dy * f.velocity.y <= 0.0 {
             self.predict(i);
             return;
         }
@@ -2626,10 +2629,13 @@ fn leave_slab(x: f64, v: f64, accel: f64, lo: f64, hi: f64) -> Option<(f64, bool
 }
 
 /// Time for a point at (x, y) from the axis, moving at (vx, vy), to reach distance `reach` from
-/// the axis moving outwards. One outside by round-off leaves at once if it is moving out, or
-/// when it turns outwards if it is moving in but misses the inside.
+/// the axis moving outwards. One outside by round-off leaves at once if it is moving out, and
+/// on the far side if it is moving in across the inside. One that grazes the circle (moving
+/// along it, or inwards but missing the inside) is taken once it is `slack` beyond `reach`:
+/// at its closest approach it has no outward speed for a collision to reverse, and taken
+/// there it would be taken again at the same instant, for ever.
 #[inline]
-fn leave_circle(x: f64, y: f64, vx: f64, vy: f64, reach: f64) -> Option<f64> {
+fn leave_circle(x: f64, y: f64, vx: f64, vy: f64, reach: f64, slack: f64) -> Option<f64> {
     let a = vx * vx + vy * vy;
     if a == 0.0 {
         return None;
@@ -2638,13 +2644,15 @@ fn leave_circle(x: f64, y: f64, vx: f64, vy: f64, reach: f64) -> Option<f64> {
     let c = x * x + y * y - reach * reach;
     let disc = b * b - a * c;
     if c >= 0.0 {
-        return Some(if b >= 0.0 {
-            0.0
-        } else if disc < 0.0 {
-            -b / a
-        } else {
-            (-b + disc.sqrt()) / a
-        });
+        if b > 0.0 {
+            return Some(0.0);
+        }
+        if b < 0.0 && disc > 0.0 {
+            return Some((-b + disc.sqrt()) / a);
+        }
+        let beyond = reach + slack;
+        let disc = b * b - a * (x * x + y * y - beyond * beyond);
+        return Some((-b + disc.max(0.0).sqrt()) / a);
     }
     // Inside: the positive root, in the form without cancellation.
     Some(if b > 0.0 {

@@ -44,15 +44,31 @@ pub enum Error {
     Checkpoint { path: String, reason: String },
 }
 
+/// A number as a message shows it: in exponent form when very large or very small, where the
+/// plain form would run to hundreds of digits.
+pub(crate) fn number(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-6..1e9).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 impl Error {
     pub(crate) fn invalid(
         field: impl Into<String>,
         value: impl std::fmt::Display,
         expected: impl Into<String>,
     ) -> Self {
+        let value = value.to_string();
+        // A number written out in hundreds of digits is given in exponent form.
+        let value = match value.parse::<f64>() {
+            Ok(x) if value.len() > 24 => number(x),
+            _ => value,
+        };
         Error::InvalidParameter {
             field: field.into(),
-            value: value.to_string(),
+            value,
             expected: expected.into(),
         }
     }
@@ -63,8 +79,12 @@ pub(crate) fn check_range(field: &str, value: f64, lo: f64, hi: f64) -> Result<(
     if !value.is_finite() || value < lo || value > hi {
         return Err(Error::invalid(
             field,
-            value,
-            format!("must be a finite number in [{lo}, {hi}]"),
+            number(value),
+            format!(
+                "must be a finite number in [{}, {}]",
+                number(lo),
+                number(hi)
+            ),
         ));
     }
     Ok(())
@@ -75,7 +95,7 @@ pub(crate) fn check_positive(field: &str, value: f64) -> Result<()> {
     if !value.is_finite() || value <= 0.0 {
         return Err(Error::invalid(
             field,
-            value,
+            number(value),
             "must be a finite number greater than 0",
         ));
     }
@@ -85,7 +105,11 @@ pub(crate) fn check_positive(field: &str, value: f64) -> Result<()> {
 /// Checks that `value` is finite and not negative.
 pub(crate) fn check_non_negative(field: &str, value: f64) -> Result<()> {
     if !value.is_finite() || value < 0.0 {
-        return Err(Error::invalid(field, value, "must be a finite number >= 0"));
+        return Err(Error::invalid(
+            field,
+            number(value),
+            "must be a finite number >= 0",
+        ));
     }
     Ok(())
 }

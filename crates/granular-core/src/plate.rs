@@ -10,13 +10,22 @@ use std::f64::consts::{PI, TAU};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_non_negative, check_positive, Result};
+use crate::error::{check_positive, check_range, Error, Result};
+use crate::scene::Setting;
+
+/// Largest amplitude of either sinusoid, in σ, and largest drive or modulation frequency, in
+/// 1/√(σ/g), and Γ, that a drive may have: far beyond any experiment, and small enough that
+/// the cells, the times and the plate solver's steps all stay finite.
+pub const MAX_AMPLITUDE: f64 = 1e6;
+pub const MAX_FREQUENCY: f64 = 1e6;
+pub const MAX_GAMMA: f64 = 1e6;
 
 /// Plate height z_p(t) = A·sin(2πft) + A₂·sin(πft + Δφ(t)), with Δφ(t) = Δφ₀ + D·sin(2πf_m t).
 ///
 /// The second term is the small subharmonic perturbation of the seed's chapter 3 (A₂ ≈ 0.01 A)
 /// whose phase moves kinks; D·sin(2πf_m t) is its slow modulation (the seed's f_ms/f_mr).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Drive {
     /// A, in σ.
     pub amplitude: f64,
@@ -34,6 +43,7 @@ pub struct Drive {
 
 /// Δφ(t) = Δφ₀ + depth·sin(2π·frequency·t).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Modulation {
     /// D, in radians.
     pub depth: f64,
@@ -88,16 +98,54 @@ impl Drive {
         }
     }
 
-    pub fn validate(&self) -> Result<()> {
-        check_non_negative("drive.amplitude", self.amplitude)?;
+    /// Checks every field against its bounds, and the plate's largest acceleration against
+    /// [`MAX_GAMMA`] times `gravity` (or times g where there is none).
+    pub fn validate(&self, gravity: f64) -> Result<()> {
+        check_range("drive.amplitude", self.amplitude, 0.0, MAX_AMPLITUDE)?;
         check_positive("drive.frequency", self.frequency)?;
-        check_non_negative("drive.subharmonic_amplitude", self.subharmonic_amplitude)?;
+        check_range("drive.frequency", self.frequency, 0.0, MAX_FREQUENCY)?;
+        check_range(
+            "drive.subharmonic_amplitude",
+            self.subharmonic_amplitude,
+            0.0,
+            MAX_AMPLITUDE,
+        )?;
         check_finite("drive.phase_shift", self.phase_shift)?;
         if let Some(m) = self.modulation {
-            check_non_negative("drive.modulation.depth", m.depth)?;
+            check_range("drive.modulation.depth", m.depth, 0.0, MAX_AMPLITUDE)?;
             check_positive("drive.modulation.frequency", m.frequency)?;
+            check_range(
+                "drive.modulation.frequency",
+                m.frequency,
+                0.0,
+                MAX_FREQUENCY,
+            )?;
+        }
+        let unit = if gravity > 0.0 { gravity } else { 1.0 };
+        let gamma = self.acceleration_bound() / unit;
+        if gamma.is_nan() || gamma > MAX_GAMMA {
+            return Err(Error::invalid(
+                "drive",
+                format!("Γ = {}", crate::error::number(gamma)),
+                format!("the plate's largest acceleration must be at most {MAX_GAMMA} g"),
+            ));
         }
         Ok(())
+    }
+
+    /// The drive after a schedule entry that sets `setting`, or None if it leaves the drive
+    /// alone (a material change). Γ is set at the present frequency, the amplitude following.
+    pub fn with_setting(&self, setting: &Setting, gravity: f64) -> Option<Drive> {
+        let mut d = *self;
+        match *setting {
+            Setting::Gamma(gamma) => d = d.with_gamma(gamma, gravity),
+            Setting::Frequency(f) => d.frequency = f,
+            Setting::SubharmonicAmplitude(a2) => d.subharmonic_amplitude = a2,
+            Setting::PhaseShift(phi) => d.phase_shift = phi,
+            Setting::Modulation(m) => d.modulation = (m.depth > 0.0).then_some(m),
+            _ => return None,
+        }
+        Some(d)
     }
 
     pub fn omega(&self) -> f64 {
@@ -156,7 +204,7 @@ fn check_finite(field: &str, x: f64) -> Result<()> {
     if x.is_finite() {
         Ok(())
     } else {
-        Err(crate::error::Error::invalid(field, x, "must be finite"))
+        Err(Error::invalid(field, x, "must be finite"))
     }
 }
 

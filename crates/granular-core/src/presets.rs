@@ -421,8 +421,15 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
         }
     };
     check_positive("depth", p.depth)?;
-    check_range("gamma", p.gamma, 0.0, 1e6)?;
+    check_range("gamma", p.gamma, 0.0, crate::plate::MAX_GAMMA)?;
     check_positive("f_star", p.f_star)?;
+    // f = f*/√N within the drive's bounds, said in the preset's own terms.
+    check_range(
+        "f_star",
+        p.f_star,
+        0.0,
+        crate::plate::MAX_FREQUENCY * p.depth.sqrt(),
+    )?;
     check_range("subharmonic", p.subharmonic, 0.0, 1.0)?;
     if !p.phase.is_finite() {
         return Err(Error::invalid("phase", p.phase, "must be finite"));
@@ -482,7 +489,20 @@ pub fn vibrated_layer(p: &VibratedLayer) -> Result<Scene> {
     };
     let one_unit_species = species.len() == 1 && species[0] == Species::unit();
     let (grain_species, positions, top) = if one_unit_species {
-        let (mut positions, layers) = layer_lattice(n, size[0], size[1], &inside, &mut rng)?;
+        let (mut positions, layers) = layer_lattice(n, size[0], size[1], &inside, &mut rng)
+            .map_err(|_| match shape {
+                Shape::Box => Error::invalid(
+                    if size[0] <= size[1] { "lx" } else { "ly" },
+                    size[0].min(size[1]),
+                    "no site of the starting lattice fits the box",
+                ),
+                Shape::Cylinder => Error::invalid(
+                    "diameter",
+                    size[0],
+                    "no site of the starting lattice fits a cylinder this narrow: \
+                     give a diameter of 3.5 or more, or place the grains by hand (positions)",
+                ),
+            })?;
         // A phase-shifted subharmonic starts the plate above its rest height.
         let lift = drive.motion().height(0.0).max(0.0);
         if lift > 0.0 {

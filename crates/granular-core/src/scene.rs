@@ -10,6 +10,7 @@ use crate::plate::Drive;
 
 /// One kind of grain.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Species {
     pub diameter: f64,
     pub mass: f64,
@@ -106,6 +107,7 @@ pub enum Side {
 /// What bounds the vertical axis.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(deny_unknown_fields)]
 pub enum Vertical {
     /// Periodic with period `height` (a gas without gravity).
     Periodic,
@@ -132,6 +134,7 @@ pub enum Shape {
 /// With a plate, `size[2]` is the height the neighbour grid covers; grains above it are still
 /// tracked (the top row of cells is open), so it is a hint, not a wall.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Container {
     pub size: [f64; 3],
     pub x: Side,
@@ -185,6 +188,7 @@ fn yes() -> bool {
 /// - the resting-contact rule: a grain that would stay on the plate leaves it at
 ///   ½(g + max|z̈_p|)·t_c, so its next contact comes no sooner than t_c.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Collapse {
     pub contact_time: f64,
     #[serde(default = "yes")]
@@ -213,6 +217,7 @@ impl Default for Collapse {
 /// Numerical settings that trade speed against error (DESIGN.md §7). The defaults are what the
 /// tests prove; the benchmark report shows what each costs and saves.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Numerics {
     /// Cells are at least this many of their size class's largest diameter wide (≥ 1; wider
     /// cells mean fewer crossings and more pairs to test).
@@ -269,6 +274,7 @@ fn is_default_numerics(n: &Numerics) -> bool {
 
 /// A material for the collisions of grains of two species, overriding `grain_grain`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PairMaterial {
     pub species: [u32; 2],
     pub material: Material,
@@ -276,6 +282,7 @@ pub struct PairMaterial {
 
 /// A material for the collisions of one species with the container, overriding `grain_wall`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct WallMaterial {
     pub species: u32,
     pub material: Material,
@@ -287,6 +294,7 @@ pub struct WallMaterial {
 /// diffuses at d⟨v²⟩/dt = F whatever the interval (with every grain kicked at every δt this is
 /// the seed's eq. 5.4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Heating {
     /// F, in g^{3/2}σ^{1/2} (velocity² per time).
     pub strength: f64,
@@ -331,6 +339,7 @@ pub enum Setting {
 /// A change of the plate's motion takes effect at the first instant from then at which the
 /// plate's position is the same under the old and the new motion, so the plate never jumps.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Change {
     pub cycle: u64,
     #[serde(default)]
@@ -347,8 +356,18 @@ pub const DEFAULT_CONTACT_TIME: f64 = 1e-5;
 /// Most grains a scene may hold.
 pub const MAX_GRAINS: usize = 100_000_000;
 
+/// Largest length of a container side, and height of a lid, in σ; and largest gravity, in g.
+/// Far beyond any experiment, and small enough that cells and times stay finite.
+pub const MAX_LENGTH: f64 = 1e9;
+pub const MAX_GRAVITY: f64 = 1e6;
+
+/// Largest collapse-protection time t_c, in √(σ/g): a grain's whole flight time between
+/// collisions in a layer, where the TC model would make every collision elastic.
+pub const MAX_CONTACT_TIME: f64 = 1.0;
+
 /// The grains: species index, position, velocity and (for rough scenes) angular velocity.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
 pub struct Grains {
     pub species: Vec<u32>,
     pub positions: Vec<[f64; 3]>,
@@ -379,6 +398,7 @@ impl Grains {
 
 /// Everything a run starts from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Scene {
     pub container: Container,
     /// Gravitational acceleration along −z (1 in these units, 0 for a gas).
@@ -495,7 +515,7 @@ impl Scene {
     /// Checks every field, then the initial configuration: grains inside the container and
     /// not overlapping. Nothing is built until this passes.
     pub fn validate(&self) -> Result<()> {
-        check_non_negative("gravity", self.gravity)?;
+        check_range("gravity", self.gravity, 0.0, MAX_GRAVITY)?;
         check_species(&self.species)?;
         for (k, s) in self.species.iter().enumerate() {
             if s.inertia_factor == 0.0 && self.is_rough() {
@@ -536,9 +556,13 @@ impl Scene {
         if self.gravity > 0.0 {
             // Under gravity a grain can rest; t_c > 0 is what bounds the events it costs.
             check_positive("collapse.contact_time", self.collapse.contact_time)?;
-        } else {
-            check_non_negative("collapse.contact_time", self.collapse.contact_time)?;
         }
+        check_range(
+            "collapse.contact_time",
+            self.collapse.contact_time,
+            0.0,
+            MAX_CONTACT_TIME,
+        )?;
         check_range("numerics.cell_width", self.numerics.cell_width, 1.0, 100.0)?;
         check_range(
             "numerics.root_tolerance",
@@ -563,6 +587,7 @@ impl Scene {
         ];
         for (axis, name) in names.iter().enumerate() {
             check_positive(name, self.container.size[axis])?;
+            check_range(name, self.container.size[axis], 0.0, MAX_LENGTH)?;
         }
         let c = &self.container;
         if c.is_cylinder() && (c.x != Side::Walls || c.y != Side::Walls || c.size[0] != c.size[1]) {
@@ -628,6 +653,13 @@ impl Scene {
                 }
             }
             Vertical::Plate { lid } => {
+                if self.container.size[2] < sigma_max {
+                    return Err(Error::invalid(
+                        names[2],
+                        self.container.size[2],
+                        format!("must hold the largest grain ({sigma_max})"),
+                    ));
+                }
                 let drive = self.drive.as_ref().ok_or_else(|| {
                     Error::invalid(
                         "drive",
@@ -635,8 +667,9 @@ impl Scene {
                         "a plate needs a drive (amplitude 0 for a still plate)",
                     )
                 })?;
-                drive.validate()?;
+                drive.validate(self.gravity)?;
                 if let Some(lid) = lid {
+                    check_range("lid", lid, -MAX_LENGTH, MAX_LENGTH)?;
                     if self.container.lid_shakes {
                         if !lid.is_finite() || lid < sigma_max {
                             return Err(Error::invalid(
@@ -759,6 +792,8 @@ impl Scene {
             ));
         }
         let mut previous = (0u64, 0.0f64);
+        // The drive as each change leaves it, which must be one a scene could start with.
+        let mut drive = self.drive.expect("checked above");
         for (k, c) in self.schedule.iter().enumerate() {
             let field = |name: &str| format!("schedule[{k}].{name}");
             if !(0.0..1.0).contains(&c.phase) {
@@ -796,6 +831,16 @@ impl Scene {
                 Setting::GrainGrain(m) => m.validate(&set("grain_grain"))?,
                 Setting::GrainWall(m) => m.validate(&set("grain_wall"))?,
             }
+            if let Some(changed) = drive.with_setting(&c.set, self.gravity) {
+                if let Err(refused) = changed.validate(self.gravity) {
+                    return Err(Error::invalid(
+                        format!("schedule[{k}].set"),
+                        format!("{:?}", c.set),
+                        format!("it would leave a drive that is refused: {refused}"),
+                    ));
+                }
+                drive = changed;
+            }
         }
         Ok(())
     }
@@ -812,8 +857,10 @@ impl Scene {
             ));
         }
         check_positive("heating.strength", h.strength)?;
+        check_range("heating.strength", h.strength, 0.0, 1e12)?;
         if let Some(dt) = h.kick_interval {
-            check_positive("heating.kick_interval", dt)?;
+            // Kicks far closer than any collision would only stall the clock.
+            check_range("heating.kick_interval", dt, 1e-9, 1e9)?;
         }
         if h.pairs == 0 || 2 * h.pairs as usize > self.n() {
             return Err(Error::invalid(

@@ -405,3 +405,124 @@ fn bad_mixture_container_drive_schedule_and_heating_fields_are_named() {
         "1 changes",
     );
 }
+
+/// Values that passed the old checks and then exhausted memory, overflowed an index or sent
+/// grains to infinity: each is refused by name before anything is built.
+#[test]
+fn regression_values_too_large_to_simulate_are_refused_before_anything_is_built() {
+    use granular_core::plate::Modulation;
+    use granular_core::presets::heated_gas;
+    use granular_core::scene::{Change, Setting};
+
+    let layer = layer_with(|_| {}).unwrap();
+    let with = |change: &dyn Fn(&mut Scene)| {
+        let mut s = layer.clone();
+        change(&mut s);
+        s.validate()
+    };
+    assert_names(with(&|s| s.gravity = 1e300), "gravity", "1e300");
+    assert_names(
+        with(&|s| s.container.size[2] = 1e-300),
+        "container.size[2]",
+        "1e-300",
+    );
+    assert_names(
+        with(&|s| s.container.size[0] = 1e300),
+        "container.size[0]",
+        "1e300",
+    );
+    assert_names(
+        with(&|s| s.container.z = Vertical::Plate { lid: Some(1e300) }),
+        "lid",
+        "1e300",
+    );
+    assert_names(
+        with(&|s| s.drive.as_mut().unwrap().amplitude = 1e10),
+        "drive.amplitude",
+        "1e10",
+    );
+    assert_names(
+        with(&|s| s.collapse.contact_time = 1e300),
+        "collapse.contact_time",
+        "1e300",
+    );
+    let change = |set: Setting| Change {
+        cycle: 1,
+        phase: 0.0,
+        set,
+    };
+    assert_names(
+        with(&|s| s.schedule = vec![change(Setting::Gamma(1e10))]),
+        "schedule[0].set",
+        "drive.amplitude",
+    );
+    assert_names(
+        with(&|s| s.schedule = vec![change(Setting::Frequency(1e300))]),
+        "schedule[0].set",
+        "drive.frequency",
+    );
+    assert_names(
+        with(&|s| {
+            s.schedule = vec![
+                change(Setting::SubharmonicAmplitude(0.01)),
+                change(Setting::Modulation(Modulation {
+                    depth: 1e300,
+                    frequency: 1e300,
+                })),
+            ]
+        }),
+        "schedule[1].set",
+        "drive.modulation.depth",
+    );
+    assert_names(layer_with(|p| p.f_star = 1e300), "f_star", "1e300");
+
+    let gas = heated_gas(200, 0.1, 0.8, 1).unwrap();
+    let heat = |change: &dyn Fn(&mut Scene)| {
+        let mut s = gas.clone();
+        change(&mut s);
+        s.validate()
+    };
+    assert_names(
+        heat(&|s| s.heating.as_mut().unwrap().kick_interval = Some(1e-300)),
+        "heating.kick_interval",
+        "1e-300",
+    );
+    assert_names(
+        heat(&|s| s.heating.as_mut().unwrap().strength = 1e300),
+        "heating.strength",
+        "1e300",
+    );
+}
+
+/// A misspelt field used to be dropped without a word, leaving its default in force (a gas
+/// written with `[heatng]` was simply not heated).
+#[test]
+fn regression_a_scene_text_with_an_unknown_field_is_refused_by_name() {
+    let text = granular_core::presets::heated_gas(200, 0.1, 0.8, 1)
+        .unwrap()
+        .to_toml()
+        .unwrap();
+    let misspelt = [
+        ("heatng", text.replacen("[heating]", "[heatng]", 1)),
+        (
+            "root_tolerence",
+            text.replacen(
+                "[grains]",
+                "[numerics]\nroot_tolerence = 1e-6\n\n[grains]",
+                1,
+            ),
+        ),
+        ("gravty", text.replacen("gravity = ", "gravty = ", 1)),
+    ];
+    for (name, misspelt) in misspelt {
+        assert_ne!(misspelt, text, "{name}");
+        let Err(err) = Scene::from_toml(&misspelt) else {
+            panic!("the unknown field {name} was accepted");
+        };
+        assert!(matches!(err, Error::Format(_)), "{err}");
+        assert!(
+            err.to_string().contains(name),
+            "'{err}' does not name {name}"
+        );
+    }
+}

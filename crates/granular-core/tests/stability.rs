@@ -348,3 +348,86 @@ fn case_8_a_long_elastic_run_keeps_energy_momentum_and_no_overlap() {
     assert!(largest_overlap <= 1e-10, "overlap {largest_overlap}");
     assert!(sim.diagnostics().largest_pair_overlap <= 1e-10);
 }
+
+/// Runs `f` on a thread of its own and fails if it has not finished in `seconds`: a hang
+/// fails the test instead of holding the suite.
+fn finishes_within<T: Send + 'static>(seconds: u64, f: impl FnOnce() -> T + Send + 'static) -> T {
+    let (done, wait) = std::sync::mpsc::channel();
+    std::thread::spawn(move || done.send(f()).ok());
+    wait.recv_timeout(std::time::Duration::from_secs(seconds))
+        .expect("the run did not finish: it hangs")
+}
+
+#[test]
+fn regression_a_drive_period_longer_than_the_clock_origin_step_does_not_hang() {
+    // The clock's origin moves on by whole periods past t = 1024; a period of 10⁴ used to move
+    // it by none, again and again, without end.
+    let mut scene = presets::vibrated_layer(&presets::VibratedLayer {
+        lx: 5.0,
+        ly: 5.0,
+        depth: 1.0,
+        gamma: 0.0,
+        f_star: 1e-4,
+        ..presets::VibratedLayer::default()
+    })
+    .unwrap();
+    // One ball, which comes to rest on the plate at about 1/t_c events a unit of time.
+    scene.grains =
+        granular_core::scene::Grains::of_one_species(vec![[2.5, 2.5, 3.0]], vec![[0.0; 3]]);
+    scene.collapse.contact_time = CONTACT_TIME;
+    let (time, cycles) = finishes_within(60, move || {
+        let mut sim = Simulation::new(scene).unwrap();
+        sim.advance(1100.0, 50_000_000).unwrap();
+        (sim.time(), sim.cycles().unwrap())
+    });
+    assert_eq!(time, 1100.0);
+    assert!((cycles - 0.11).abs() < 1e-12, "{cycles}");
+}
+
+#[test]
+fn regression_a_grain_grazing_a_cylinder_wall_keeps_the_clock_moving() {
+    // One grain created touching the wall and moving along it: the prediction took it at the
+    // wall at once, the wall found it not moving out and sent it back, at the same instant,
+    // for ever (or until the run was called stuck).
+    let mut scene = presets::vibrated_layer(&presets::VibratedLayer {
+        container: presets::LayerContainer::Cylinder {
+            diameter: 3.7567594477668917,
+        },
+        depth: 1.0,
+        restitution: 0.016527635528529094,
+        friction: 0.0,
+        ..presets::VibratedLayer::default()
+    })
+    .unwrap();
+    scene.grains = granular_core::scene::Grains::of_one_species(
+        vec![[0.9796537265165112, 0.8332853526088644, 3.0]],
+        vec![[0.8904865650354701, -0.765771444474742, 0.16389409574477876]],
+    );
+    let (time, walls, gap) = finishes_within(60, move || {
+        let mut sim = Simulation::new(scene).unwrap();
+        sim.advance(2.0, 50_000_000).unwrap();
+        let diagnostics = sim.diagnostics();
+        (
+            sim.time(),
+            sim.counters().wall_collisions,
+            diagnostics.largest_wall_overlap,
+        )
+    });
+    assert_eq!(time, 2.0);
+    assert!(walls > 0);
+    assert!(gap < 1e-9, "wall overlap {gap}");
+}
+
+#[test]
+fn regression_a_run_with_no_event_ever_due_ends_instead_of_panicking() {
+    // Two grains at rest in a periodic box: every event is at +∞, and the clock used to be
+    // moved on to +∞, leaving it not a number.
+    let mut scene = presets::elastic_gas(2, 0.01, 1).unwrap();
+    scene.grains.velocities = vec![[0.0; 3]; 2];
+    let mut sim = Simulation::new(scene).unwrap();
+    sim.advance(10.0, u64::MAX).unwrap();
+    sim.advance(f64::INFINITY, 10).unwrap();
+    assert_eq!(sim.time(), 10.0);
+    sim.advance(11.0, u64::MAX).unwrap();
+    assert_eq!(sim.time(), 11.0);
+}
