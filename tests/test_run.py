@@ -71,6 +71,19 @@ def test_run_time_and_cycles_land_on_the_target(layer_scene):
     assert sim.time == pytest.approx(2.5 + 1.0 / layer_scene.frequency, rel=1e-14)
 
 
+@pytest.mark.parametrize("f_star, frequency", [(0.2, 1.0), (0.4, 0.05)])
+def test_run_cycles_counts_through_a_scheduled_change_of_frequency(f_star, frequency):
+    # A change at cycle 1 makes the cycles left faster or slower than when the call started.
+    layer = gr.Scene.vibrated_layer(lx=5, ly=5, depth=1, f_star=f_star)
+    scene = layer.with_schedule([gr.Change(1, frequency=frequency)])
+    sim, replica = gr.Simulation(scene), gr.Simulation(scene)
+    sim.run(cycles=4)
+    assert sim.drive["frequency"] == frequency
+    assert sim.cycles == pytest.approx(4.0, abs=1e-9)
+    gr.run_replicas([replica], cycles=4)
+    assert replica.snapshot() == sim.snapshot()
+
+
 @pytest.mark.parametrize("which", ["gas", "layer"])
 def test_split_runs_are_bit_identical(gas_scene, layer_scene, which):
     scene = gas_scene if which == "gas" else layer_scene

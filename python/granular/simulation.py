@@ -70,8 +70,9 @@ class Simulation:
         events: int | None = None,
         progress: Any = False,
     ) -> None:
-        """Runs for exactly one of: ``time`` (in √(σ/g)), ``cycles`` (drive periods; needs a
-        plate) or ``events`` (events of any kind), counted from now.
+        """Runs for exactly one of: ``time`` (in √(σ/g)), ``cycles`` (drive periods, counted
+        through scheduled changes of frequency; needs a plate) or ``events`` (events of any
+        kind), counted from now.
 
         ``progress=True`` shows a tqdm bar in that unit; an open tqdm bar (anything with an
         ``update`` method) is advanced in that unit instead and left open, so that one bar
@@ -90,7 +91,12 @@ class Simulation:
         elif name == "time":
             until = start_time + value
         else:
-            until = self._native.time_after_cycles(value)
+            # Refuses a scene without a plate and negative cycles, by name; the cycles are then
+            # counted through any scheduled change of frequency on the way, in stretches that
+            # end at each change (as run_replicas counts them).
+            self._native.time_after_cycles(value)
+            target = self._native.cycles + value
+            until, last = self._native.stop_towards_cycles(target)
 
         bar, own_bar = _progress_bar(progress, value, UNITS[name])
         try:
@@ -106,6 +112,12 @@ class Simulation:
                     now = self._measure(name, start_time, start_events)
                     bar.update(now - shown)
                     shown = now
+                if reached and name == "cycles" and not last:
+                    # At a scheduled change, applied: the cycles left take a time found anew.
+                    previous = until
+                    until, last = self._native.stop_towards_cycles(target)
+                    last = last or until == previous
+                    continue
                 if reached:
                     break
                 if budget is not None:
@@ -133,9 +145,10 @@ class Simulation:
         events: int | None = None,
         progress: Any = False,
     ) -> int:
-        """Runs for ``time`` (√(σ/g)) or ``cycles`` (drive periods), counted from now, and
-        feeds every observable in ``observe`` at each sampling instant; returns the number of
-        samples taken. The instants are given by one of:
+        """Runs for ``time`` (√(σ/g)) or ``cycles`` (drive periods, turned into a time at the
+        frequency in force now: across a scheduled change of frequency, give ``time``), counted
+        from now, and feeds every observable in ``observe`` at each sampling instant; returns
+        the number of samples taken. The instants are given by one of:
 
         - ``every`` and ``phases``, a strobe: at each drive phase in ``phases`` (increasing,
           in [0, 1); phase 0 is the plate at its rest height moving up) of every

@@ -932,6 +932,21 @@ impl Simulation {
         Ok(self.time() + cycles * motion.drive.period())
     }
 
+    /// Where a run towards `target` cycles in all stops next: the absolute time at which the
+    /// drive reaches them at its present frequency, and true; or the next scheduled change,
+    /// if it comes first, and false (the frequency may change there).
+    pub fn stop_towards_cycles(&self, target: f64) -> Result<(f64, bool)> {
+        crate::error::check_finite("cycles", target)?;
+        let done = self.cycles().ok_or_else(|| {
+            Error::invalid("cycles", target, "needs a driven plate; give time= instead")
+        })?;
+        let until = self.time_after_cycles((target - done).max(0.0))?;
+        Ok(match self.next_change_time() {
+            Some(change) if change < until => (change, false),
+            _ => (until, true),
+        })
+    }
+
     /// Drive cycles elapsed (None without a plate); they follow the frequency through
     /// scheduled changes.
     pub fn cycles(&self) -> Option<f64> {

@@ -90,6 +90,15 @@ pub(crate) fn check_range(field: &str, value: f64, lo: f64, hi: f64) -> Result<(
     Ok(())
 }
 
+/// Checks that `value` is finite.
+pub(crate) fn check_finite(field: &str, value: f64) -> Result<()> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::invalid(field, value, "must be finite"))
+    }
+}
+
 /// Checks that `value` is finite and strictly positive.
 pub(crate) fn check_positive(field: &str, value: f64) -> Result<()> {
     if !value.is_finite() || value <= 0.0 {

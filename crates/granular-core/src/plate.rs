@@ -10,7 +10,7 @@ use std::f64::consts::{PI, TAU};
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_positive, check_range, Error, Result};
+use crate::error::{check_finite, check_positive, check_range, Error, Result};
 use crate::scene::Setting;
 
 /// Largest amplitude of either sinusoid, in σ, and largest drive or modulation frequency, in
@@ -197,14 +197,6 @@ impl Drive {
     /// Height at absolute time t (for checks; runs use [`PlateMotion`]).
     pub fn height(&self, t: f64) -> f64 {
         self.motion().height(t)
-    }
-}
-
-fn check_finite(field: &str, x: f64) -> Result<()> {
-    if x.is_finite() {
-        Ok(())
-    } else {
-        Err(Error::invalid(field, x, "must be finite"))
     }
 }
 

@@ -896,6 +896,13 @@ impl PySimulation {
         Ok(progress.map_err(core_error)? == Progress::ReachedTime)
     }
 
+    /// Where a run towards `target` cycles in all stops next: (absolute time, true) where the
+    /// drive reaches them at its present frequency, or (time of the next scheduled change,
+    /// false) if that comes first.
+    fn stop_towards_cycles(&self, target: f64) -> PyResult<(f64, bool)> {
+        self.inner.stop_towards_cycles(target).map_err(core_error)
+    }
+
     /// Absolute simulated time, in √(σ/g).
     #[getter]
     fn time(&self) -> f64 {
