@@ -17,6 +17,13 @@ fn assert_names(result: Result<impl std::fmt::Debug, Error>, field: &str, value:
     );
 }
 
+/// `scene` with `change` made to it, validated.
+fn validated(scene: &Scene, change: &dyn Fn(&mut Scene)) -> Result<(), Error> {
+    let mut s = scene.clone();
+    change(&mut s);
+    s.validate()
+}
+
 fn layer_with(change: impl Fn(&mut VibratedLayer)) -> Result<Scene, Error> {
     let mut p = VibratedLayer {
         lx: 10.0,
@@ -265,11 +272,7 @@ fn bad_mixture_container_drive_schedule_and_heating_fields_are_named() {
     assert_names(layer_with(|p| p.phase = f64::INFINITY), "phase", "inf");
 
     let layer = layer_with(|_| {}).unwrap();
-    let with = |change: &dyn Fn(&mut Scene)| {
-        let mut s = layer.clone();
-        change(&mut s);
-        s.validate()
-    };
+    let with = |change: &dyn Fn(&mut Scene)| validated(&layer, change);
     assert_names(
         with(&|s| {
             s.container.shape = Shape::Cylinder;
@@ -375,11 +378,7 @@ fn bad_mixture_container_drive_schedule_and_heating_fields_are_named() {
     assert_names(gamma_ramp(-3.5, 3.0, 0.1, 40, true), "from", "-3.5");
 
     let gas = heated_gas(200, 0.1, 0.8, 1).unwrap();
-    let heat = |change: &dyn Fn(&mut Scene)| {
-        let mut s = gas.clone();
-        change(&mut s);
-        s.validate()
-    };
+    let heat = |change: &dyn Fn(&mut Scene)| validated(&gas, change);
     assert_names(heat(&|s| s.gravity = 1.0), "gravity", "1");
     assert_names(
         heat(&|s| s.heating.as_mut().unwrap().strength = -2.0),
@@ -415,11 +414,7 @@ fn regression_values_too_large_to_simulate_are_refused_before_anything_is_built(
     use granular_core::scene::{Change, Setting};
 
     let layer = layer_with(|_| {}).unwrap();
-    let with = |change: &dyn Fn(&mut Scene)| {
-        let mut s = layer.clone();
-        change(&mut s);
-        s.validate()
-    };
+    let with = |change: &dyn Fn(&mut Scene)| validated(&layer, change);
     assert_names(with(&|s| s.gravity = 1e300), "gravity", "1e300");
     assert_names(
         with(&|s| s.container.size[2] = 1e-300),
@@ -477,11 +472,7 @@ fn regression_values_too_large_to_simulate_are_refused_before_anything_is_built(
     assert_names(layer_with(|p| p.f_star = 1e300), "f_star", "1e300");
 
     let gas = heated_gas(200, 0.1, 0.8, 1).unwrap();
-    let heat = |change: &dyn Fn(&mut Scene)| {
-        let mut s = gas.clone();
-        change(&mut s);
-        s.validate()
-    };
+    let heat = |change: &dyn Fn(&mut Scene)| validated(&gas, change);
     assert_names(
         heat(&|s| s.heating.as_mut().unwrap().kick_interval = Some(1e-300)),
         "heating.kick_interval",
