@@ -182,3 +182,16 @@ def test_a_cylinder_too_narrow_for_the_starting_lattice_names_its_diameter():
     with pytest.raises(gr.SceneError) as error:
         gr.Scene.vibrated_layer(container="cylinder", diameter=3.0, depth=1)
     assert_names(error, "diameter", "3")
+
+
+def test_a_species_too_large_for_its_mass_names_its_diameter():
+    with pytest.raises(gr.SceneError) as error:
+        gr.Species(1e300)
+    assert_names(error, "diameter", "1e+300")
+
+
+@pytest.mark.parametrize("preset", [gr.Scene.free_cooling, gr.Scene.heated_gas])
+def test_a_gas_preset_given_no_restitution_names_it(preset):
+    with pytest.raises(gr.SceneError) as error:
+        preset(n=32, restitution=None)
+    assert_names(error, "restitution", "None")

@@ -77,7 +77,11 @@ class Species:
             density = 1.0 if density is None else _float(f"{prefix}density", density)
             if not (math.isfinite(density) and density > 0.0):
                 raise SceneError(f"invalid {prefix}density = {density}: must be a finite number greater than 0")
-            mass = density * diameter**3
+            try:
+                mass = density * diameter**3
+            except OverflowError:
+                raise SceneError(f"invalid {prefix}diameter = {diameter}: too large, its mass "
+                                 "density·σ³ overflows") from None
         self._diameter = diameter
         self._mass = _float(f"{prefix}mass", mass)
         self._inertia_factor = _float(f"{prefix}inertia_factor", inertia_factor)
@@ -264,7 +268,7 @@ class Scene:
             "n": _int("n", n, 0, 2**32 - 1),  # grain ids are 32-bit
             "packing_fraction": _float("packing_fraction", packing_fraction),
         }
-        if restitution is not None:
+        if preset != "elastic_gas":
             parameters["restitution"] = _float("restitution", restitution)
         parameters["seed"] = _int("seed", seed, 0, 2**64 - 1)
         pos, vel = cls._hand_grains(positions, velocities)
