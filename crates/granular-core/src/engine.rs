@@ -2365,7 +2365,24 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
         let wall_velocity = self.side_wall_velocity(0);
         self.collide_wall(i, -outward, wall_velocity, Boundary::Cylinder);
-        self.sim.counters.wall_collisions += 1;
+        // Resting contact on the curved wall: a grain sliding along it meets it again ever
+        // sooner (the wall curves into its straight flight, a Zeno sequence as on the plate),
+        // so it leaves at the speed that brings it back no sooner than t_c: ½(v_t²/R)·t_c for
+        // tangential speed v_t on the circle of radius R its centre touches at.
+        let sim = &mut *self.sim;
+        if sim.resting_lift {
+            let v = sim.grains.flight[i].velocity;
+            let radial = v.dot(outward);
+            let tangential_squared = v.x * v.x + v.y * v.y - radial * radial;
+            let leave = 0.5 * tangential_squared / (radius - sim.radius_at(i)) * sim.contact_time;
+            if -radial < leave {
+                let change = outward * (-leave - radial);
+                sim.grains.flight[i].velocity += change;
+                sim.boundary_momentum.cylinder -= change / sim.inv_mass_at(i);
+                sim.counters.resting_lifts += 1;
+            }
+        }
+        sim.counters.wall_collisions += 1;
         self.predict(i);
     }
 

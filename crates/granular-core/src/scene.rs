@@ -186,7 +186,9 @@ fn yes() -> bool {
 /// - the TC model of Luding and McNamara: a collision that comes within `contact_time` of
 ///   either grain's previous collision is elastic and smooth;
 /// - the resting-contact rule: a grain that would stay on the plate leaves it at
-///   ½(g + max|z̈_p|)·t_c, so its next contact comes no sooner than t_c.
+///   ½(g + max|z̈_p|)·t_c, and one sliding along a cylinder's wall leaves it at ½(v_t²/R)·t_c
+///   (v_t its speed along the wall, R the radius its centre touches at), so that its next
+///   contact comes no sooner than t_c.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Collapse {

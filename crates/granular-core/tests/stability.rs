@@ -403,18 +403,22 @@ fn regression_a_grain_grazing_a_cylinder_wall_keeps_the_clock_moving() {
         vec![[0.9796537265165112, 0.8332853526088644, 3.0]],
         vec![[0.8904865650354701, -0.765771444474742, 0.16389409574477876]],
     );
-    let (time, walls, gap) = finishes_within(60, move || {
+    scene.collapse.contact_time = CONTACT_TIME;
+    let (sim, walls, gap) = finishes_within(60, move || {
         let mut sim = Simulation::new(scene).unwrap();
         sim.advance(2.0, 50_000_000).unwrap();
         let diagnostics = sim.diagnostics();
-        (
-            sim.time(),
-            sim.counters().wall_collisions,
-            diagnostics.largest_wall_overlap,
-        )
+        let walls = sim.counters().wall_collisions;
+        (sim, walls, diagnostics.largest_wall_overlap)
     });
-    assert_eq!(time, 2.0);
+    assert_eq!(sim.time(), 2.0);
     assert!(walls > 0);
+    // The wall's resting contact bounds the grazes as the plate's bounds the bounces.
+    assert!(
+        sim.counters().events < resting_event_bound(&sim, 2.0),
+        "{} events",
+        sim.counters().events
+    );
     assert!(gap < 1e-9, "wall overlap {gap}");
 }
 
