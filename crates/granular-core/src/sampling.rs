@@ -168,17 +168,14 @@ fn reach_cycle(
     on: &mut impl FnMut(Step<'_>) -> Result<()>,
 ) -> Result<bool> {
     loop {
-        let cycles = sim.cycles().expect("the plate stays");
-        let period = sim.drive().expect("the plate stays").period();
-        let t = sim.time() + (target - cycles).max(0.0) * period;
         // A scheduled change on the way may alter the frequency: go to it, then aim again.
-        let stop = sim.next_change_time().filter(|&c| c < t).unwrap_or(t);
+        let (stop, last) = sim.stop_towards_cycles(target)?;
         if stop > until {
             advance_to(sim, until, on)?;
             return Ok(false);
         }
         advance_to(sim, stop, on)?;
-        if stop == t {
+        if last {
             break;
         }
     }
