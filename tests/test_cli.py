@@ -116,6 +116,18 @@ def test_run_writes_a_dataset_and_summary(scene_file, tmp_path, capsys):
     assert sim.snapshot() == snaps[-1]
 
 
+def test_run_counts_cycles_through_a_scheduled_change_of_frequency(tmp_path):
+    # --cycles 4 used to be turned into a time at the first frequency: 7 cycles here.
+    layer = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2)
+    path = tmp_path / "faster.toml"
+    path.write_text(layer.with_schedule([gr.Change(1, frequency=2 * layer.frequency)]).to_toml())
+    out = tmp_path / "run"
+    assert cli.main(["run", str(path), "--cycles", "4", "--snapshot-every", "1", "--quiet", "--out", str(out)]) == 0
+    snaps = list(gr.read_dataset(out).snapshots)
+    assert [s.cycles for s in snaps] == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0], abs=1e-9)
+    assert json.loads((out / "summary.json").read_text())["cycles"] == pytest.approx(4.0, abs=1e-9)
+
+
 def test_run_writes_strobed_slab_fields(scene_file, tmp_path, capsys):
     out = tmp_path / "run"
     args = ["run", str(scene_file), "--cycles", "2", "--snapshot-every", "1", "--slabs", "0.5", "--phase-bins", "4"]

@@ -11,6 +11,8 @@ Units: σ = m = g = 1.
 import _thread
 import math
 import re
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -106,6 +108,40 @@ def test_interval_and_event_sampling_come_on_time_and_on_count(gas_scene):
     plain.run(time=5.0)
     plain.run(time=1.0)
     assert same_state(sim, plain)
+
+
+@pytest.mark.parametrize("f_star, frequency", [(0.2, 1.0), (0.4, 0.2)])
+def test_sample_cycles_counts_through_a_scheduled_change_of_frequency(f_star, frequency):
+    # A change at cycle 1 makes the cycles left faster or slower than when the call started;
+    # the sampled run ends where run(cycles=4) does, on the same trajectory.
+    layer = gr.Scene.vibrated_layer(lx=5, ly=5, depth=1, f_star=f_star)
+    scene = layer.with_schedule([gr.Change(1, frequency=frequency)])
+    sampled, plain = gr.Simulation(scene), gr.Simulation(scene)
+    strobes = []
+    assert sampled.sample(lambda snap: strobes.append(snap.cycles), cycles=4, phases=[0.5]) == 4
+    assert strobes == pytest.approx([0.5, 1.5, 2.5, 3.5], abs=1e-9)
+    plain.run(cycles=4)
+    assert sampled.cycles == pytest.approx(4.0, abs=1e-9)
+    assert same_state(sampled, plain)
+
+
+def test_regression_a_strobe_across_a_change_after_the_clock_origin_moved_ends(tmp_path):
+    # A strobe aimed past a change that the clock stopped a rounding error short of spun there
+    # for ever, deaf to Ctrl-C. Run apart, so that a hang fails this test instead of the suite.
+    script = (
+        "import granular as gr\n"
+        "f0 = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2).frequency\n"
+        "changes = [gr.Change(k, 0.5, frequency=f0 * (1.0 + 0.1 * (k % 3))) for k in (232, 239, 246, 253)]\n"
+        "scene = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2, seed=5).with_schedule(changes)\n"
+        "sim = gr.Simulation(scene)\n"
+        "sim.run(time=1126.0)\n"
+        "print(sim.counters['schedule_changes'], sim.sample(lambda snap: None, time=3.0, phases=[0.0]),"
+        " sim.counters['schedule_changes'], sim.time)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    before, samples, after, time = result.stdout.split()
+    assert (int(before), int(samples), int(after), float(time)) == (1, 1, 2, 1129.0)
 
 
 def test_slab_fields_fed_by_the_sampled_run_are_those_fed_by_hand(layer_scene):

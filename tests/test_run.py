@@ -71,7 +71,7 @@ def test_run_time_and_cycles_land_on_the_target(layer_scene):
     assert sim.time == pytest.approx(2.5 + 1.0 / layer_scene.frequency, rel=1e-14)
 
 
-@pytest.mark.parametrize("f_star, frequency", [(0.2, 1.0), (0.4, 0.05)])
+@pytest.mark.parametrize("f_star, frequency", [(0.2, 1.0), (0.4, 0.2)])
 def test_run_cycles_counts_through_a_scheduled_change_of_frequency(f_star, frequency):
     # A change at cycle 1 makes the cycles left faster or slower than when the call started.
     layer = gr.Scene.vibrated_layer(lx=5, ly=5, depth=1, f_star=f_star)
@@ -82,6 +82,27 @@ def test_run_cycles_counts_through_a_scheduled_change_of_frequency(f_star, frequ
     assert sim.cycles == pytest.approx(4.0, abs=1e-9)
     gr.run_replicas([replica], cycles=4)
     assert replica.snapshot() == sim.snapshot()
+
+
+def late_changes_scene() -> gr.Scene:
+    """A small layer whose frequency changes half way through cycles 232, 239, 246 and 253,
+    past t = 1024, where the clock counts from a moved origin."""
+    f0 = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2).frequency
+    changes = [gr.Change(k, 0.5, frequency=f0 * (1.0 + 0.1 * (k % 3))) for k in (232, 239, 246, 253)]
+    return gr.Scene.vibrated_layer(lx=10, ly=6, depth=2, seed=5).with_schedule(changes)
+
+
+def test_regression_run_cycles_applies_the_changes_after_the_clock_origin_moved():
+    # A stretch run to a change's time could stop a rounding error short of it, leaving the
+    # change unapplied; the next stretch aimed at the same instant and the run ended there,
+    # at 239.5 cycles of the 252.99 asked for, without a word.
+    scene = late_changes_scene()
+    sim, replica = gr.Simulation(scene), gr.Simulation(scene)
+    sim.run(cycles=252.99)
+    assert sim.cycles == pytest.approx(252.99, abs=1e-9)
+    assert sim.counters["schedule_changes"] == 3
+    gr.run_replicas([replica], cycles=252.99)
+    assert same_state(replica, sim)
 
 
 @pytest.mark.parametrize("which", ["gas", "layer"])

@@ -264,25 +264,6 @@ def _slab_rows(slabs, snapshot: int, cycles_start: float, cycles_end: float):
     return stretch
 
 
-def _time_of_cycles(cycles: float, frequency: float) -> float:
-    """The first time t with t·f ≥ ``cycles`` in floating point, so that a run stopped there
-    shows that many cycles (phase 0 at whole cycles, not 1 − 10⁻¹⁶)."""
-    t = cycles / frequency
-    while t * frequency < cycles:
-        t = math.nextafter(t, math.inf)
-    return t
-
-
-class _InUnit:
-    """A progress bar fed in time units that counts in another: update(dt) adds dt × factor."""
-
-    def __init__(self, bar, factor: float):
-        self.bar, self.factor = bar, factor
-
-    def update(self, amount: float) -> None:
-        self.bar.update(amount * self.factor)
-
-
 def _run_scene(args: argparse.Namespace) -> int:
     from .dataset import DatasetWriter
     from .simulation import Simulation
@@ -321,8 +302,8 @@ def _run_scene(args: argparse.Namespace) -> int:
 
         bar = tqdm(total=total, unit=unit, disable=None, dynamic_ncols=True,
                    bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} " + unit + " [{elapsed}<{remaining}]")
-    frequency = scene.frequency if unit == "cycles" else None
-    progress = bar if bar is None or unit == "time" else _InUnit(bar, frequency)
+    progress = bar
+    start_cycles = sim.cycles
     seconds, snapshots, completed = 0.0, 0, False
     try:
         with writer:
@@ -331,13 +312,14 @@ def _run_scene(args: argparse.Namespace) -> int:
             snapshots = 1
             for stop in stops:
                 start = _time.perf_counter()
-                until = stop if frequency is None else _time_of_cycles(stop, frequency)
+                # Cycles are counted through any scheduled change of frequency, as run() counts them.
+                left = {unit: max(0.0, stop - (sim.time if unit == "time" else sim.cycles - start_cycles))}
                 if args.slabs is None:
-                    sim.run(time=max(0.0, until - sim.time), progress=progress)
+                    sim.run(**left, progress=progress)
                 else:
                     slabs = _slab_fields(sim, args.slabs, args.phase_bins)
                     cycles_start = sim.cycles
-                    sim.sample(slabs, time=max(0.0, until - sim.time), progress=progress,
+                    sim.sample(slabs, **left, progress=progress,
                                phases=[(k + 0.5) / args.phase_bins for k in range(args.phase_bins)])
                     writer.add_series("slab_fields", _slab_rows(slabs, snapshots, cycles_start, sim.cycles))
                 seconds += _time.perf_counter() - start

@@ -82,7 +82,7 @@ class Simulation:
         without time advancing.
         """
         name, value = duration("run", time, cycles, events)
-        start_time = self._native.time
+        start_time, start_cycles = self._native.time, self._native.cycles
         start_events = self._native.counters["events"]
 
         budget = None
@@ -109,7 +109,7 @@ class Simulation:
                 reached = self._native.advance(until, chunk)
                 done = self._native.counters["events"] - before
                 if bar is not None:
-                    now = self._measure(name, start_time, start_events)
+                    now = self._measure(name, start_time, start_events, start_cycles)
                     bar.update(now - shown)
                     shown = now
                 if reached and name == "cycles" and not last:
@@ -126,12 +126,12 @@ class Simulation:
             if own_bar:
                 bar.close()
 
-    def _measure(self, name: str, start_time: float, start_events: int) -> float:
+    def _measure(self, name: str, start_time: float, start_events: int, start_cycles: float | None) -> float:
         if name == "events":
             return self._native.counters["events"] - start_events
         if name == "time":
             return self._native.time - start_time
-        return (self._native.time - start_time) / self._scene.period
+        return self._native.cycles - start_cycles
 
     def sample(
         self,
@@ -145,10 +145,10 @@ class Simulation:
         events: int | None = None,
         progress: Any = False,
     ) -> int:
-        """Runs for ``time`` (√(σ/g)) or ``cycles`` (drive periods, turned into a time at the
-        frequency in force now: across a scheduled change of frequency, give ``time``), counted
-        from now, and feeds every observable in ``observe`` at each sampling instant; returns
-        the number of samples taken. The instants are given by one of:
+        """Runs for ``time`` (√(σ/g)) or ``cycles`` (drive periods, counted through any
+        scheduled change of frequency as :meth:`run` counts them), counted from now, and feeds
+        every observable in ``observe`` at each sampling instant; returns the number of
+        samples taken. The instants are given by one of:
 
         - ``every`` and ``phases``, a strobe: at each drive phase in ``phases`` (increasing,
           in [0, 1); phase 0 is the plate at its rest height moving up) of every
@@ -225,7 +225,12 @@ class Simulation:
                     "VelocityHistogram, PairCorrelation) or a callable taking a Snapshot")
 
         start_time, start_cycles = self._native.time, self._native.cycles
-        until = start_time + value if name == "time" else self._native.time_after_cycles(value)
+        if name == "time":
+            end = {"until": start_time + value}
+        else:
+            # Refuses a scene without a plate by name, with the value given.
+            self._native.time_after_cycles(value)
+            end = {"cycles": start_cycles + value}
         bar, own_bar = _progress_bar(progress, value, "τ" if name == "time" else "cycles")
         shown = 0.0
 
@@ -237,7 +242,7 @@ class Simulation:
 
         try:
             return _granular.run_sampled(
-                self._native, until=until, every=every, phases=phases, interval=interval, events=events,
+                self._native, **end, every=every, phases=phases, interval=interval, events=events,
                 observe=native_items, progress=None if bar is None else advance_bar)
         finally:
             for accumulator in accumulators:

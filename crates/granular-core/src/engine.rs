@@ -934,13 +934,32 @@ impl Simulation {
 
     /// Where a run towards `target` cycles in all stops next: the absolute time at which the
     /// drive reaches them at its present frequency, and true; or the next scheduled change,
-    /// if it comes first, and false (the frequency may change there).
+    /// if it comes first, and false (the frequency may change there). The time is the first
+    /// one at which [`cycles`](Self::cycles) reads `target` or more, so that a run stopped
+    /// there shows whole cycles at phase 0, not 1 − 10⁻¹⁶.
     pub fn stop_towards_cycles(&self, target: f64) -> Result<(f64, bool)> {
         crate::error::check_finite("cycles", target)?;
-        let done = self.cycles().ok_or_else(|| {
-            Error::invalid("cycles", target, "needs a driven plate; give time= instead")
-        })?;
-        let until = self.time_after_cycles((target - done).max(0.0))?;
+        let (Some(done), Some(motion)) = (self.cycles(), self.plate) else {
+            return Err(Error::invalid(
+                "cycles",
+                target,
+                "needs a driven plate; give time= instead",
+            ));
+        };
+        let mut until = self.time_after_cycles((target - done).max(0.0))?;
+        let cycles_at = |t: f64| self.epoch_cycles + motion.cycles(t - self.epoch);
+        for _ in 0..16 {
+            if cycles_at(until) >= target {
+                break;
+            }
+            until = until.next_up();
+        }
+        for _ in 0..16 {
+            if until <= self.time() || cycles_at(until.next_down()) < target {
+                break;
+            }
+            until = until.next_down();
+        }
         Ok(match self.next_change_time() {
             Some(change) if change < until => (change, false),
             _ => (until, true),
@@ -959,6 +978,18 @@ impl Simulation {
 
     pub fn diagnostics(&self) -> Diagnostics {
         self.diagnostics
+    }
+
+    /// Absolute time `until` on the clock of the current origin. A stop at or past the next
+    /// scheduled change (`next_change_time`, as `stop_towards_cycles` gives it) reaches the
+    /// change, whatever rounding the change of origin leaves: a run stopped a hair before it
+    /// would stop there again and again.
+    fn local_until(&self, until: f64) -> f64 {
+        let local = until - self.epoch;
+        match self.next_change_time() {
+            Some(change) if change <= until => local.max(self.change_time),
+            _ => local,
+        }
     }
 
     /// Absolute time at which the next scheduled change will be applied, if any.
@@ -1415,7 +1446,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 
     fn run(&mut self, until: f64, max_events: u64) -> Result<Progress> {
-        let mut until_local = until - self.sim.epoch;
+        let mut until_local = self.sim.local_until(until);
         let mut done = 0u64;
         let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
         let prefetching = self.sim.prefetches();
@@ -1434,8 +1465,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                     return Ok(Progress::EventBudgetUsed);
                 }
                 if self.sim.reorigin_due(global) {
-                    let shift = self.reorigin(global);
-                    until_local -= shift;
+                    self.reorigin(global);
+                    until_local = self.sim.local_until(until);
                     continue;
                 }
                 done += 1;
@@ -1469,8 +1500,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
                 self.sim.same_instant = 0;
             }
             if self.sim.reorigin_due(t) {
-                let shift = self.reorigin(t);
-                until_local -= shift;
+                self.reorigin(t);
+                until_local = self.sim.local_until(until);
                 continue;
             }
             done += 1;
@@ -1682,7 +1713,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 
     /// Shifts every stored time back by whole drive periods (or whole time units).
-    fn reorigin(&mut self, t: f64) -> f64 {
+    fn reorigin(&mut self, t: f64) {
         let sim = &mut *self.sim;
         let period = sim.plate.map_or(1.0, |m| m.drive.period());
         let periods = (t / period).floor();
@@ -1705,7 +1736,6 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         sim.queue.shift_times(shift);
         sim.now -= shift;
         sim.epoch += shift;
-        shift
     }
 
     /// Brings grain i's stored state to the current time.

@@ -76,35 +76,75 @@ impl Sampling {
     }
 }
 
-/// Runs `sim` to absolute time `until`, handing it to `on` at every sampling instant and now
-/// and then between. Returns the number of samples taken. An error from `on` stops the run
-/// there and is returned; the simulation stays usable.
+/// Where a sampled run ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum End {
+    /// At this absolute time (√(σ/g)).
+    Time(f64),
+    /// When the drive has turned this many cycles in all, counted through scheduled changes
+    /// of frequency as [`Simulation::cycles`] counts them.
+    Cycles(f64),
+}
+
+impl From<f64> for End {
+    fn from(time: f64) -> End {
+        End::Time(time)
+    }
+}
+
+impl End {
+    /// The end as far as it is known now, as an absolute time, and whether that is final
+    /// (false: a scheduled change comes first, and the end is found again past it).
+    fn stop(self, sim: &Simulation) -> Result<(f64, bool)> {
+        match self {
+            End::Time(t) => Ok((t, true)),
+            End::Cycles(c) => sim.stop_towards_cycles(c),
+        }
+    }
+
+    fn validate(self, sim: &Simulation) -> Result<()> {
+        match self {
+            End::Time(t) if !t.is_finite() => Err(Error::invalid(
+                "until",
+                t,
+                "a sampled run needs a finite end time",
+            )),
+            End::Time(_) => Ok(()),
+            End::Cycles(c) => sim.stop_towards_cycles(c).map(|_| ()),
+        }
+    }
+}
+
+/// Runs `sim` to `end` (an absolute time, or a count of drive cycles), handing it to `on` at
+/// every sampling instant and now and then between. Returns the number of samples taken. An
+/// error from `on` stops the run there and is returned; the simulation stays usable.
 ///
 /// A strobe instant is found from the drive's present frequency and approached again if a
 /// scheduled frequency change moved it; the sample's own phase (`sim.phase()`) is the one to
 /// trust.
 pub fn run_sampled(
     sim: &mut Simulation,
-    until: f64,
+    end: impl Into<End>,
     sampling: &Sampling,
     mut on: impl FnMut(Step<'_>) -> Result<()>,
 ) -> Result<u64> {
     sampling.validate()?;
-    if !until.is_finite() {
-        return Err(Error::invalid(
-            "until",
-            until,
-            "a sampled run needs a finite end time",
-        ));
-    }
+    let end = end.into();
+    end.validate(sim)?;
     let mut samples = 0;
     match sampling {
         Sampling::Events { events } => loop {
             let target = sim.counters().events + events;
+            let mut previous = f64::NAN;
             while sim.counters().events < target {
                 let left = target - sim.counters().events;
-                if sim.advance(until, left.min(PROGRESS_EVENTS))? == Progress::ReachedTime {
-                    return Ok(samples);
+                let (stop, last) = end.stop(sim)?;
+                if sim.advance(stop, left.min(PROGRESS_EVENTS))? == Progress::ReachedTime {
+                    if last || stop == previous {
+                        return Ok(samples);
+                    }
+                    previous = stop;
+                    continue;
                 }
                 if sim.counters().events < target {
                     on(Step::Progress(sim))?;
@@ -116,11 +156,9 @@ pub fn run_sampled(
         Sampling::Interval { interval } => {
             let start = sim.time();
             for k in 1u64.. {
-                let t = start + k as f64 * interval;
-                if t > until {
+                if !reach_time(sim, start + k as f64 * interval, end, &mut on)? {
                     break;
                 }
-                advance_to(sim, t, &mut on)?;
                 samples += 1;
                 on(Step::Sample(sim))?;
             }
@@ -141,7 +179,7 @@ pub fn run_sampled(
             while instant(k) < now {
                 k += 1;
             }
-            while reach_cycle(sim, instant(k), until, &mut on)? {
+            while reach_cycle(sim, instant(k), end, &mut on)? {
                 samples += 1;
                 on(Step::Sample(sim))?;
                 // The next instant still ahead (a faster drive may have carried the run past
@@ -155,29 +193,70 @@ pub fn run_sampled(
             return Ok(samples);
         }
     }
-    advance_to(sim, until, &mut on)?;
+    reach_end(sim, end, &mut on)?;
     Ok(samples)
 }
 
-/// Advances to the first instant at which the drive has done `target` cycles, or to `until`
-/// if that comes first (then false).
+/// Advances to absolute time `t` if the run's end does not come first (true), else to the end
+/// (false).
+fn reach_time(
+    sim: &mut Simulation,
+    t: f64,
+    end: End,
+    on: &mut impl FnMut(Step<'_>) -> Result<()>,
+) -> Result<bool> {
+    let mut previous = f64::NAN;
+    loop {
+        let (stop, last) = end.stop(sim)?;
+        if t <= stop {
+            advance_to(sim, t, on)?;
+            return Ok(true);
+        }
+        advance_to(sim, stop, on)?;
+        // The same stop again: the change there is applied and the end is within rounding.
+        if last || stop == previous {
+            return Ok(false);
+        }
+        previous = stop;
+    }
+}
+
+/// Advances to the run's end, through the scheduled changes on the way.
+fn reach_end(
+    sim: &mut Simulation,
+    end: End,
+    on: &mut impl FnMut(Step<'_>) -> Result<()>,
+) -> Result<()> {
+    reach_time(sim, f64::INFINITY, end, on).map(|_| ())
+}
+
+/// Advances to the first instant at which the drive has done `target` cycles, or to the run's
+/// end if that comes first (then false).
 fn reach_cycle(
     sim: &mut Simulation,
     target: f64,
-    until: f64,
+    end: End,
     on: &mut impl FnMut(Step<'_>) -> Result<()>,
 ) -> Result<bool> {
+    let mut previous = f64::NAN;
     loop {
         // A scheduled change on the way may alter the frequency: go to it, then aim again.
         let (stop, last) = sim.stop_towards_cycles(target)?;
-        if stop > until {
-            advance_to(sim, until, on)?;
-            return Ok(false);
+        let (end_stop, end_last) = end.stop(sim)?;
+        if stop > end_stop {
+            advance_to(sim, end_stop, on)?;
+            if end_last || end_stop == previous {
+                return Ok(false);
+            }
+            previous = end_stop;
+            continue;
         }
         advance_to(sim, stop, on)?;
-        if last {
+        // The same stop again: the change there is applied and the target is within rounding.
+        if last || stop == previous {
             break;
         }
+        previous = stop;
     }
     // Rounding may leave the clock a hair before the instant, where the phase reads 0.999…
     // instead of 0: step on by the time's resolution.

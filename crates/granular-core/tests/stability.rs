@@ -435,3 +435,49 @@ fn regression_a_run_with_no_event_ever_due_ends_instead_of_panicking() {
     sim.advance(11.0, u64::MAX).unwrap();
     assert_eq!(sim.time(), 11.0);
 }
+
+#[test]
+fn regression_a_run_to_a_scheduled_change_after_the_clock_origin_moved_applies_it() {
+    // Past t = 1024 the clock counts from a moved origin, and a stop at a change's absolute
+    // time could land a rounding error before the change: the change was not applied, the
+    // next stop was the same instant, and a run towards N cycles ended early (or a strobe
+    // sample spun there for ever).
+    let mut scene = presets::vibrated_layer(&presets::VibratedLayer {
+        lx: 10.0,
+        ly: 6.0,
+        depth: 2.0,
+        seed: 5,
+        ..presets::VibratedLayer::default()
+    })
+    .unwrap();
+    let f0 = scene.drive.unwrap().frequency;
+    let cycles = [232u64, 239, 246, 253];
+    scene.schedule = cycles
+        .iter()
+        .map(|&cycle| granular_core::scene::Change {
+            cycle,
+            phase: 0.5,
+            set: granular_core::scene::Setting::Frequency(f0 * (1.0 + 0.1 * (cycle % 3) as f64)),
+        })
+        .collect();
+    let target = 252.99;
+    let (reached, changes) = finishes_within(60, move || {
+        let mut sim = Simulation::new(scene).unwrap();
+        let mut stretches = 0;
+        loop {
+            let (stop, last) = sim.stop_towards_cycles(target).unwrap();
+            sim.advance(stop, u64::MAX).unwrap();
+            assert_eq!(sim.time(), stop);
+            if last {
+                break;
+            }
+            // The change the stretch ran to is applied: the next one lies beyond it.
+            assert!(sim.next_change_time().is_none_or(|next| next > stop));
+            stretches += 1;
+            assert!(stretches <= cycles.len(), "the stops do not move on");
+        }
+        (sim.cycles().unwrap(), sim.counters().schedule_changes)
+    });
+    assert!((reached - target).abs() < 1e-9, "{reached} cycles");
+    assert_eq!(changes, 3);
+}

@@ -17,6 +17,7 @@ use granular_core::observables::{periodic_axes, CollisionRates, SlabFields, Slab
 use granular_core::sampling::{self, Sampling, Step};
 use granular_core::{Error, Simulation, Snapshot};
 use numpy::{Element, PyReadonlyArray1, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::pyclass::boolean_struct::False;
 use pyo3::types::{PyBytes, PyDict, PyType};
@@ -129,19 +130,21 @@ pub(crate) fn snapshot_dict(py: Python<'_>, s: Snapshot) -> PyResult<Bound<'_, P
     Ok(d)
 }
 
-/// Runs `simulation` to absolute time `until` (√(σ/g), finite), sampling as `every` and
+/// Runs `simulation` to absolute time `until` (√(σ/g), finite) or until its drive has turned
+/// `cycles` in all (counted through scheduled changes; exactly one of the two), sampling as `every` and
 /// `phases` (drive phases in [0, 1) of every `every`-th cycle), `interval` (time) or `events`
 /// (event counts) say. At each sample every native accumulator in `observe` adds the state
 /// then, without the GIL, and every other item (a Python callable) is called with the state
 /// as a snapshot dict. `progress`, if given, is called with (time, cycles) now and then.
 /// Returns the number of samples taken.
 #[pyfunction]
-#[pyo3(signature = (simulation, *, until, every, phases, interval, events, observe, progress))]
+#[pyo3(signature = (simulation, *, until=None, cycles=None, every, phases, interval, events, observe, progress))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn run_sampled(
     py: Python<'_>,
     mut simulation: PyRefMut<'_, PySimulation>,
-    until: f64,
+    until: Option<f64>,
+    cycles: Option<f64>,
     every: Option<u64>,
     phases: Option<Vec<f64>>,
     interval: Option<f64>,
@@ -149,6 +152,15 @@ pub(crate) fn run_sampled(
     observe: Vec<Bound<'_, PyAny>>,
     progress: Option<Py<PyAny>>,
 ) -> PyResult<u64> {
+    let end = match (until, cycles) {
+        (Some(t), None) => sampling::End::Time(t),
+        (None, Some(c)) => sampling::End::Cycles(c),
+        _ => {
+            return Err(PyValueError::new_err(
+                "run_sampled takes exactly one of until= or cycles=",
+            ))
+        }
+    };
     let sampling = sampling_from(every, phases, interval, events)?;
     let mut borrowed = Vec::new();
     let mut callables = Vec::new();
@@ -172,7 +184,7 @@ pub(crate) fn run_sampled(
     let mut failure: Option<PyErr> = None;
     let mut reported = Instant::now();
     let taken = py.detach(|| {
-        sampling::run_sampled(sim, until, &sampling, |step| {
+        sampling::run_sampled(sim, end, &sampling, |step| {
             let (s, sample) = match step {
                 Step::Sample(s) => (s, true),
                 Step::Progress(s) => (s, false),
