@@ -1,6 +1,7 @@
 """Checkpoints: a run saved, loaded and continued equals the run that never stopped, bit for
 bit; saving changes nothing; bad files and paths raise CheckpointError naming them."""
 
+import json
 import os
 from pathlib import Path
 
@@ -143,3 +144,25 @@ def test_a_checkpoint_without_the_packages_note_loads_with_the_engines_scene(tmp
     loaded = gr.Simulation.load(tmp_path / "bare.ckpt")
     assert loaded.scene.parameters is None
     assert_same(loaded, sim)
+
+
+@pytest.mark.parametrize("note, reason", [
+    ({"scene": "garbage"}, "cannot be read"),
+    ({"scene": 5}, "it is int"),
+    ({"scene": "other container"}, "another container"),
+    ({"scene": "other grains"}, "another container"),
+    ({"parameters": [1, 2]}, "parameters are list"),
+])
+def test_a_note_that_is_not_this_runs_is_refused(tmp_path, layer_scene, note, reason):
+    # Another front end may write the note: a scene that does not hold the saved grains used
+    # to load onto them, and one that could not be read raised whatever its parser raised.
+    sim = gr.Simulation(layer_scene)
+    sim.run(events=500)
+    others = {"other container": gr.Scene.elastic_gas(n=sim.n, packing_fraction=0.1).to_json(),
+              "other grains": gr.Scene.vibrated_layer(lx=30, ly=4, depth=1).to_json()}
+    note = {k: others.get(v, v) if isinstance(v, str) else v for k, v in note.items()}
+    path = tmp_path / "foreign.ckpt"
+    gr._granular.save_checkpoint(sim._native, path, json.dumps(note))
+    with pytest.raises(gr.CheckpointError, match=reason) as raised:
+        gr.Simulation.load(path)
+    assert str(path) in str(raised.value)

@@ -129,3 +129,6 @@ def test_read_dataset_needs_a_dataset(tmp_path):
     (tmp_path / "dataset.json").write_text(json.dumps({"format": "something else"}))
     with pytest.raises(ValueError, match="format"):
         read_dataset(tmp_path)
+    (tmp_path / "dataset.json").write_text("[1]")
+    with pytest.raises(ValueError, match=r"format \[1\], expected"):
+        read_dataset(tmp_path)

@@ -130,6 +130,15 @@ def test_lammps_bad_files_name_path_and_line(frames, tmp_path):
     path.write_text("hello\n")
     with pytest.raises(ValueError, match=r"cut\.dump, line 1: expected an ITEM line"):
         export.read_lammps_dump(path)
+    path.write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(export.FormatError, match=r"cut\.dump: not a text file"):
+        export.read_lammps_dump(path)
+    # metadata that is JSON but not an object, read or appended to
+    path.write_text("\n".join(line if not line.startswith("{") else "[1, 2]" for line in lines) + "\n")
+    with pytest.raises(export.FormatError, match="granular metadata is list"):
+        export.read_lammps_dump(path)
+    with pytest.raises(export.FormatError, match="cannot append to .*granular metadata is list"):
+        export.write_lammps_dump(path, frames[0], append=True)
 
 
 # ------------------------------------------------------------------------------ atomic writes

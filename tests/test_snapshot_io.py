@@ -87,9 +87,19 @@ def test_snapshot_equality_sees_differences(run_snapshot):
     assert other != snap
 
 
-def test_from_arrow_rejects_other_tables():
+def test_from_arrow_rejects_other_tables(run_snapshot):
     with pytest.raises(ValueError, match="missing"):
         gr.Snapshot.from_arrow(pa.table({"x": [1.0]}))
+    # a box of two sides, and ids that a cast to unsigned would wrap to 4294967295
+    _, snap = run_snapshot
+    table = snap.to_arrow()
+    flat = table.replace_schema_metadata({**table.schema.metadata, b"box": b"[10.0, 10.0]"})
+    with pytest.raises(ValueError, match="invalid box_size"):
+        gr.Snapshot.from_arrow(flat)
+    ids = pa.array([-1] + list(range(1, table.num_rows)), type=pa.int64())
+    negative = table.set_column(table.column_names.index("id"), "id", ids)
+    with pytest.raises(ValueError, match="invalid ids: must be whole numbers from 0"):
+        gr.Snapshot.from_arrow(negative)
 
 
 def test_snapshot_kinetic_energy_matches_simulation(run_snapshot):

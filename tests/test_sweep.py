@@ -92,6 +92,7 @@ def test_a_jammed_replica_fails_alone():
     (lambda s: gr.run_replicas(s + [s[0]], time=1.0), r"invalid simulations\[2\].*simulations\[0\]"),
     (lambda s: gr.run_replicas(s + ["gas"], time=1.0), r"invalid simulations\[2\] = 'gas'"),
     (lambda s: gr.run_replicas(s[0], time=1.0), "invalid simulations = "),
+    (lambda s: gr.run_replicas(s, events=2**64), "invalid events = 18446744073709551616"),
 ])
 def test_run_replicas_rejects_bad_arguments_before_running(call, match):
     sims = gases(2)
@@ -256,6 +257,10 @@ def test_a_failing_point_does_not_stop_the_others(tmp_path):
     ({"batch": 0}, gr.SceneError, "invalid batch = 0"),
     ({"measure": "summary"}, TypeError, "invalid measure = 'summary'"),
     ({"out": 3}, TypeError, "invalid out = 3"),
+    ({"time": None, "events": 2**64}, ValueError, r"invalid events = 18446744073709551616: .* 2\*\*64 - 1"),
+    ({"grid": {"n": [50, 60]}}, ValueError, "parameter 'n' is also a column of the default measure"),
+    ({"grid": {"tag": ["x" * 300]}}, ValueError, r"invalid grid\['tag'\] .* at most 200"),
+    ({"grid": {"tag": ["a", "__HIVE_DEFAULT_PARTITION__"]}}, ValueError, "take this value for a missing one"),
 ])
 def test_sweep_rejects_bad_arguments_before_running(tmp_path, kwargs, error, match):
     out = tmp_path / "never"
@@ -263,6 +268,30 @@ def test_sweep_rejects_bad_arguments_before_running(tmp_path, kwargs, error, mat
     with pytest.raises(error, match=match):
         gr.sweep(**arguments)
     assert not out.exists()
+
+
+def test_the_default_measure_gives_the_columns_a_grid_may_not_name():
+    assert list(gr.sweeps.SUMMARY_COLUMNS) == SUMMARY
+
+
+def test_a_point_whose_partition_cannot_be_written_fails_alone(tmp_path):
+    # It used to end the sweep with a bare WriteError, the points after it never written.
+    gr.sweep(sweep_scenes.gas, {"seed": 1, "restitution": 0.8}, tmp_path, time=0.5)
+    (tmp_path / "seed=2").write_text("in the way")
+    grid = {"seed": [2, 3], "restitution": 0.8}
+    with pytest.raises(gr.SweepError, match="seed=2, restitution=0.8: WriteError") as error:
+        gr.sweep(sweep_scenes.gas, grid, tmp_path, time=0.5)
+    assert error.value.result.ran == [{"seed": 3, "restitution": 0.8}]
+    # read_sweep reads only the points' files, not what else the folder holds
+    assert sorted(gr.read_sweep(tmp_path).to_table().column("seed").to_pylist()) == [1, 3]
+
+
+def test_a_folder_holding_something_else_is_refused_before_running(tmp_path):
+    # A sweep used to run every point into it, then fail reading it back.
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds 'notes.txt' but no sweep"):
+        gr.sweep(sweep_scenes.gas, GRID, tmp_path, time=0.5)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
 
 def test_a_process_pool_needs_functions_it_can_send(tmp_path):

@@ -286,6 +286,7 @@ def read_dataset(directory: str | PathLike) -> Dataset:
         raise FileNotFoundError(errno.ENOENT, f"no granular dataset (no {_MARKER})", str(directory)) from None
     except (ValueError, OSError) as error:
         raise ValueError(f"{marker}: unreadable dataset marker ({error})") from None
-    if meta.get("format") != _FORMAT:
-        raise ValueError(f"{marker}: format {meta.get('format')!r}, expected {_FORMAT!r}")
+    found = meta.get("format") if isinstance(meta, dict) else meta
+    if found != _FORMAT:
+        raise ValueError(f"{marker}: format {found!r}, expected {_FORMAT!r}")
     return Dataset(directory)

@@ -114,9 +114,16 @@ def _copy_dump(source: Path, target: IO[str]) -> tuple[int, str | None, bool]:
             elif line.startswith("ITEM: GRANULAR"):
                 value = next(lines, "")
                 target.write(value)
-                meta = json.loads(value)
-                scene = meta.get("scene", scene)
+                scene = _metadata(value).get("scene", scene)
     return next_timestep, scene, frames
+
+
+def _metadata(line: str) -> dict:
+    """The JSON object of an ``ITEM: GRANULAR`` line (a ValueError if it is not one)."""
+    meta = json.loads(line)
+    if not isinstance(meta, dict):
+        raise ValueError(f"the granular metadata is {type(meta).__name__}, not a JSON object")
+    return meta
 
 
 def write_lammps_dump(path_or_file: str | PathLike | IO[str], snapshots: Snapshot | Iterable[Snapshot], *,
@@ -166,8 +173,11 @@ class _Lines:
 
     def __init__(self, path: Path):
         self.path = path
-        with open(path, encoding="utf-8") as handle:
-            self.lines = handle.read().splitlines()
+        try:
+            with open(path, encoding="utf-8") as handle:
+                self.lines = handle.read().splitlines()
+        except UnicodeDecodeError as error:
+            raise FormatError(f"{path}: not a text file ({error})") from None
         self.at = 0
 
     def more(self) -> bool:
@@ -222,7 +232,7 @@ def read_lammps_dump(path: str | PathLike) -> list[Snapshot]:
                 frame["bounds"] = np.array([row.split()[:2] for row in lines.take(3, "the box bounds")],
                                            dtype=np.float64)
             elif key == "GRANULAR":
-                meta = json.loads(lines.next("the granular metadata"))
+                meta = _metadata(lines.next("the granular metadata"))
                 scene = meta.get("scene", scene)
                 frame["meta"] = meta
             elif key.startswith("ATOMS"):

@@ -521,10 +521,14 @@ class Simulation:
         where = f"checkpoint {os.fspath(path)}"
         saved = _saved_state(note, where)
         started = saved.get("scene")
-        scene_native = _granular.Scene.from_json(started) if started else native.scene()
+        scene_native = _started_scene(started, native, where) if started else native.scene()
+        parameters = saved.get("parameters")
+        if parameters is not None and not isinstance(parameters, dict):
+            raise _granular.CheckpointError(f"{where}: its note's scene parameters are "
+                                            f"{type(parameters).__name__}, not a dict of preset arguments")
         sim = cls.__new__(cls)
         sim._native = native
-        sim._scene = Scene(scene_native, saved.get("parameters"))
+        sim._scene = Scene(scene_native, parameters)
         sim._scene_json = started
         sim._observers = _observers(saved.get("observers", {}), where)
         return sim
@@ -532,6 +536,27 @@ class Simulation:
     def __repr__(self) -> str:
         cycles = "" if self.cycles is None else f", cycles={self.cycles:.6g}"
         return f"Simulation(n={self.n}, time={self.time:.6g}{cycles}, events={self.counters['events']})"
+
+
+def _started_scene(text: Any, native: Any, where: str) -> Any:
+    """The scene a note says the run started from, as a native scene; a CheckpointError if it
+    cannot be read or does not hold the saved state's grains."""
+    try:
+        if not isinstance(text, str):
+            raise TypeError(f"it is {type(text).__name__}, not a scene's JSON text")
+        scene = _granular.Scene.from_json(text)
+    except (_granular.SceneError, TypeError, ValueError, RecursionError) as error:
+        raise _granular.CheckpointError(f"{where}: the scene in its note cannot be read: {error}") from None
+    # A schedule changes the drive and the materials on the way, never the grains or the box.
+    held, noted = json.loads(native.scene().to_json()), json.loads(text)
+    for part in ("container", "gravity", "species"):
+        if held[part] != noted[part]:
+            raise _granular.CheckpointError(f"{where}: the scene in its note has another {part} than its state "
+                                            "(the note is not this run's)")
+    if scene.n != native.n:
+        raise _granular.CheckpointError(f"{where}: the scene in its note has {scene.n} grains, its state "
+                                        f"{native.n}: the note is not this run's")
+    return scene
 
 
 def _saved_state(note: str, where: str) -> dict:
@@ -542,7 +567,7 @@ def _saved_state(note: str, where: str) -> dict:
     is refused rather than half read."""
     try:
         saved = json.loads(note) if note else {}
-    except ValueError:
+    except (ValueError, RecursionError):
         return {}
     if not isinstance(saved, dict):
         return {}
@@ -584,8 +609,8 @@ def duration(caller: str, time: Any, cycles: Any, events: Any) -> tuple[str, flo
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f"invalid {name} = {value!r}: must be a number")
     if name == "events":
-        if not isinstance(value, numbers.Integral) or value < 0:
-            raise ValueError(f"invalid events = {value!r}: must be an integer >= 0")
+        if not isinstance(value, numbers.Integral) or not 0 <= value < 2**64:
+            raise ValueError(f"invalid events = {value!r}: must be an integer from 0 to 2**64 - 1")
         return name, int(value)
     value = float(value)
     if not math.isfinite(value) or value < 0:

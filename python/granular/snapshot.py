@@ -36,6 +36,17 @@ def _unnum(b: bytes | None) -> float | None:
     return float(b.decode())
 
 
+def _indices(name: str, values: Any) -> np.ndarray:
+    """``values`` as unsigned 32-bit indices, refused by name where they are not whole numbers
+    in [0, 2³²) (a cast would wrap −1 to 4294967295)."""
+    array = np.asarray(values)
+    whole = array.dtype.kind in "iu" or (array.dtype.kind == "f" and bool(np.all(np.floor(array) == array)))
+    if array.size and (not whole or array.min() < 0 or array.max() >= 2**32):
+        raise ValueError(f"invalid {name}: must be whole numbers from 0 to 2**32 - 1 (found {array.dtype} "
+                         f"values from {array.min()} to {array.max()})")
+    return np.ascontiguousarray(array, dtype=np.uint32)
+
+
 @dataclass(eq=False)
 class Snapshot:
     """The state of every grain at one time, as numpy arrays (a copy: later runs don't change it).
@@ -78,8 +89,10 @@ class Snapshot:
         self.plate_height = float(self.plate_height)
         self.plate_velocity = float(self.plate_velocity)
         self.box_size = tuple(float(x) for x in self.box_size)
-        self.ids = np.ascontiguousarray(self.ids, dtype=np.uint32)
-        self.species = np.ascontiguousarray(self.species, dtype=np.uint32)
+        if len(self.box_size) != 3:
+            raise ValueError(f"invalid box_size = {self.box_size!r}: must be the box's three sides")
+        self.ids = _indices("ids", self.ids)
+        self.species = _indices("species", self.species)
         self.diameters = np.ascontiguousarray(self.diameters, dtype=np.float64)
         self.masses = np.ascontiguousarray(self.masses, dtype=np.float64)
         self.positions = np.ascontiguousarray(self.positions, dtype=np.float64).reshape(-1, 3)

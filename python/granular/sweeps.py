@@ -54,6 +54,10 @@ SPEC = "_sweep.json"
 #: and the measure that made it.
 NOTE_KEY = "granular.sweep"
 
+#: Longest name of a partition folder ``key=value`` (the value percent-encoded), so that it
+#: and its temporary ``.key=value.<12 hex>.tmp`` fit the 255 bytes of a file name.
+MAX_NAME_BYTES = 200
+
 #: Arrow types of the parameter columns, by the name the spec stores.
 _TYPES = {"bool": "bool_", "int64": "int64", "double": "float64", "string": "string"}
 
@@ -128,6 +132,11 @@ def summary(sim: Simulation):
     return pa.table({name: pa.array([value], type=kind) for name, (value, kind) in row.items()})
 
 
+#: The columns :func:`summary` returns.
+SUMMARY_COLUMNS = ("time", "cycles", "events", "pair_collisions", "collisions_per_grain", "temperature",
+                   "kinetic_energy", "rotational_energy", "potential_energy", "n")
+
+
 def sweep(
     scene_fn: Callable[..., Scene],
     grid: Mapping[str, Any] | Sequence[Mapping[str, Any]],
@@ -199,6 +208,10 @@ def sweep(
     points, types = _points(grid)
     if measure is None:
         measure = summary
+        clash = [key for key in points[0] if key in SUMMARY_COLUMNS]
+        if clash:
+            raise ValueError(f"invalid grid: parameter {clash[0]!r} is also a column of the default measure "
+                             f"(summary: {', '.join(SUMMARY_COLUMNS)}); rename it, or pass a measure")
     elif not callable(measure):
         raise TypeError(f"invalid measure = {measure!r}: must be a function of a Simulation returning a dict "
                         "or a pyarrow.Table")
@@ -234,10 +247,10 @@ def sweep(
     def finished(point: dict, measured: Any) -> None:
         try:
             table = _with_parameters(_as_table(measured, point), point, types)
-        except (TypeError, ValueError) as error:
+            _write_partition(root, point, table, note)
+        except (TypeError, ValueError, OSError) as error:
             failures.append((point, error))
             return
-        _write_partition(root, point, table, note)
         ran.append(point)
 
     if executor is None:
@@ -270,7 +283,12 @@ def read_sweep(out: str | os.PathLike):
     if spec is None:
         raise ValueError(f"invalid out = {os.fspath(out)!r}: holds no sweep (no {SPEC})")
     schema = pa.schema([(k, getattr(pa, _TYPES[t])()) for k, t in spec["parameters"].items()])
-    return ds.dataset(root, format="parquet", partitioning=ds.partitioning(schema, flavor="hive"))
+    # Only the points' files, in the order of their folders: not a temporary (hidden) or
+    # anything else the folder may hold.
+    depth = len(spec["parameters"])
+    files = sorted(str(path) for path in root.glob("/".join(["[!.]*"] * depth + [PART])) if path.is_file())
+    return ds.dataset(files, format="parquet", partitioning=ds.partitioning(schema, flavor="hive"),
+                      partition_base_dir=str(root))
 
 
 # --------------------------------------------------------------------------------- running
@@ -390,6 +408,13 @@ def _points(grid: Any) -> tuple[list[dict], dict[str, str]]:
             raise ValueError(f"invalid grid: parameter {key!r} mixes values of types {', '.join(sorted(kinds))}; "
                              "give it values of one type")
         types[key] = kinds.pop()
+    for key in points[0]:
+        for point in points:
+            folder = f"{key}={_text(point[key])}"
+            if len(folder.encode()) > MAX_NAME_BYTES:
+                raise ValueError(f"invalid grid[{key!r}] value {str(point[key])[:40]!r}… : it names the partition "
+                                 f"folder {folder[:40]}… of {len(folder.encode())} bytes, at most {MAX_NAME_BYTES}; "
+                                 "give a shorter name or value")
     seen: dict[str, int] = {}
     for k, point in enumerate(points):
         where = _partition(point)
@@ -408,7 +433,12 @@ def _check_name(what: str, key: Any) -> None:
 def _value(where: str, value: Any) -> Any:
     if isinstance(value, np.generic):
         value = value.item()
-    if isinstance(value, (bool, str)):
+    if isinstance(value, str):
+        # Hive readers take this value for a missing one.
+        if value == "__HIVE_DEFAULT_PARTITION__":
+            raise ValueError(f"invalid {where} = {value!r}: hive readers take this value for a missing one")
+        return value
+    if isinstance(value, bool):
         return value
     if isinstance(value, numbers.Integral):
         if not -2**63 <= value < 2**63:
@@ -458,11 +488,14 @@ def _read_spec(root: Path) -> dict | None:
         text = (root / SPEC).read_text(encoding="utf-8")
     except FileNotFoundError:
         return None
+    except (OSError, ValueError):
+        text = ""
     try:
         spec = json.loads(text)
     except ValueError:
         spec = None
-    if not isinstance(spec, dict) or not isinstance(spec.get("parameters"), dict) or "run" not in spec:
+    if (not isinstance(spec, dict) or not isinstance(spec.get("parameters"), dict) or "run" not in spec
+            or not all(t in _TYPES for t in spec["parameters"].values())):
         raise ValueError(f"invalid out = {os.fspath(root)!r}: its {SPEC} is not a sweep's description")
     return spec
 
@@ -474,6 +507,11 @@ def _claim(root: Path, points: list[dict], types: dict[str, str], run: dict) -> 
     make_directory(root)
     held = _read_spec(root)
     if held is None:
+        with contextlib.suppress(OSError):
+            other = next((entry.name for entry in os.scandir(root)), None)
+            if other is not None:
+                raise ValueError(f"invalid out = {os.fspath(root)!r}: it holds {other!r} but no sweep "
+                                 f"(no {SPEC}); give an empty or new folder")
         with atomic_file(root / SPEC) as f:
             json.dump({"format": 1, "parameters": types, "run": run}, f, indent=1)
         return points, types
