@@ -164,12 +164,14 @@ def sweep(
     grid : ``{"gamma": [2.5, 3.0], "f_star": [0.3, 0.4]}``, the Cartesian product of the
         values (a single value stands for a list of one), or a list of points
         ``[{"gamma": 2.5, "f_star": 0.3}, ...]`` that all set the same parameters. Names are
-        Python identifiers not starting with ``_``; values are numbers, booleans or strings
-        (they name the partitions). A parameter with both integer and float values is
+        Python identifiers not starting with ``_`` (with the default measure, none of its
+        columns); values are numbers, booleans or strings (they name the partitions, so
+        ``name=value`` must fit in 200 bytes). A parameter with both integer and float values is
         float throughout. Put ``seed`` in the grid for independent replicas of one point.
-    out : the dataset's folder, created if needed. It holds one sweep: a later call must
-        give the same parameters and duration (it then runs only the missing points, or
-        new values of the same parameters), or it raises ``ValueError`` before anything runs.
+    out : the dataset's folder, created if needed; a folder that holds anything but a sweep
+        is refused. It holds one sweep: a later call must give the same parameters and
+        duration (it then runs only the missing points, or new values of the same
+        parameters), or it raises ``ValueError`` before anything runs.
     measure : ``measure(sim) -> dict or pyarrow.Table`` after the run: a dict of numbers is
         one row, a dict of equal-length columns (numbers broadcast) or a table is several.
         The point's parameters are added as columns. Default :func:`summary`.
@@ -197,7 +199,8 @@ def sweep(
     point, and calling again skips the points that are done (delete a point's folder to run
     it again). Ctrl-C stops the sweep within one chunk of events (or cancels the tasks not
     yet started); the points written stay. A point whose scene, run or measure raises does
-    not stop the others: once they are written, :class:`SweepError` lists the failures.
+    not stop the others, nor does a partition that cannot be written: once they are
+    written, :class:`SweepError` lists the failures.
     Bad arguments (a ``scene_fn`` or ``measure`` that is not callable, an empty or malformed
     grid, not one duration, a ``batch`` < 1, an ``executor`` that is not an Executor) raise
     ``TypeError`` or ``ValueError`` naming the argument and the value before anything runs.
