@@ -296,3 +296,92 @@ fn case_5_a_strongly_inelastic_gas_clusters_without_collapse() {
     assert!(end > 3.0, "still homogeneous: variance/mean {end}");
     assert!(sim.counters().protected_collisions > 0);
 }
+
+/// The kicks' energy input in a mixture: a pair's impulse ±ξ√(mᵢmⱼ) gives it, on average,
+/// (3/2)·F·δ̄t·(mᵢ + mⱼ), and every grain is kicked once every δ̄t, so a gas of total mass M
+/// gains (3/2)·F·M per unit time whatever its masses (for one mass this is d⟨v²⟩/dt = F per
+/// component). Elastic smooth collisions keep the energy exactly, so a gas started at rest
+/// holds (3/2)·F·M·t on average at time t. Grains of masses 1 and 4, half and half; 32 gases
+/// of 2000 grains, whose energies scatter by about 3% each (the kicks' cross terms with the
+/// velocities), must agree with it within four standard errors of their mean (±1.6% here;
+/// an impulse of ξ·mᵢ instead would give 1.56).
+#[test]
+fn heating_a_mixture_injects_three_halves_f_times_the_total_mass() {
+    let (strength, duration) = (1.0, 1.0);
+    let ratios: Vec<f64> = (0..32)
+        .map(|seed| {
+            let mut scene = granular_core::presets::elastic_gas(2000, 0.1, seed).unwrap();
+            scene.species.push(granular_core::Species {
+                diameter: 1.0,
+                mass: 4.0,
+                inertia_factor: 0.4,
+            });
+            scene.grains.species = (0..2000).map(|i| i % 2).collect();
+            scene.grains.velocities = vec![[0.0; 3]; 2000];
+            scene.heating = Some(granular_core::scene::Heating {
+                strength,
+                kick_interval: Some(0.01),
+                pairs: 1,
+            });
+            let mut sim = Simulation::new(scene).unwrap();
+            sim.advance(duration, u64::MAX).unwrap();
+            assert!(sim.momentum().length() <= 1e-12 * 2000.0);
+            assert!(sim.counters().pair_collisions > 0);
+            let mass = 1000.0 * (1.0 + 4.0);
+            sim.kinetic_energy().0 / (1.5 * strength * mass * duration)
+        })
+        .collect();
+    let m = ratios.iter().sum::<f64>() / ratios.len() as f64;
+    let sd =
+        (ratios.iter().map(|r| (r - m).powi(2)).sum::<f64>() / (ratios.len() - 1) as f64).sqrt();
+    let se = sd / (ratios.len() as f64).sqrt();
+    println!("energy over (3/2)·F·M·t: {m:.4} ± {se:.4} ({ratios:?})");
+    assert!(se < 0.01, "scatter {se}");
+    assert!((m - 1.0).abs() <= 4.0 * se, "{m} ± {se}");
+}
+
+/// The TC model's rule, on every collision of a gas that clusters: a collision is made
+/// elastic exactly when either grain's previous collision lies within t_c before it. Each
+/// grain's previous collision is rebuilt from the record of every collision since the start
+/// (a periodic gas has no other contact). t_c = 0.02 makes hundreds of them protected.
+#[test]
+fn the_tc_model_protects_exactly_the_collisions_within_t_c_of_either_grains_previous() {
+    let n = 1000;
+    let mut scene = free_cooling(n, 0.1, 0.3, 3).unwrap();
+    let tc = 0.02;
+    scene.collapse.contact_time = tc;
+    let mut sim = Simulation::new(scene).unwrap();
+    sim.record_collisions(0.0, f64::MAX, 1 << 20).unwrap();
+    while collisions_per_grain(&sim) < 20.0 {
+        sim.advance(f64::INFINITY, 10_000).unwrap();
+    }
+    let (records, dropped) = sim.take_collision_records();
+    assert_eq!(dropped, 0);
+    assert_eq!(records.len() as u64, sim.counters().pair_collisions);
+    let mut last = vec![f64::NEG_INFINITY; n];
+    let (mut protected, mut checked) = (0, 0);
+    for r in &records {
+        let (a, b) = (r.first as usize, r.second as usize);
+        let gaps = [r.time - last[a], r.time - last[b]];
+        // Closer to t_c than the clock resolves, the rule's side is rounding's to choose.
+        if gaps.iter().all(|g| (g - tc).abs() > 1e-9) {
+            assert_eq!(
+                r.protected,
+                gaps.iter().any(|&g| g < tc),
+                "collision of {a} and {b} at {}: previous ones {:?} before",
+                r.time,
+                gaps
+            );
+            checked += 1;
+        }
+        protected += r.protected as u64;
+        last[a] = r.time;
+        last[b] = r.time;
+    }
+    println!(
+        "{protected} of {} collisions protected ({checked} checked)",
+        records.len()
+    );
+    assert!(protected > 100, "{protected} protected");
+    assert_eq!(protected, sim.counters().protected_collisions);
+}
