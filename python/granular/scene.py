@@ -529,7 +529,9 @@ class Scene:
         At random times, ``pairs`` randomly chosen pairs of grains get opposite velocity kicks
         (momentum is conserved), each grain kicked on average every ``kick_interval`` with
         Δv = √(F·kick_interval)·G(0, 1) per component, so that every velocity component
-        diffuses at d⟨v²⟩/dt = F whatever the interval.
+        diffuses at d⟨v²⟩/dt = F whatever the interval. In a mixture a pair gets the impulses
+        ±ξ·√(mᵢmⱼ) (ξ with variance F·kick_interval per component), so that the gas gains
+        (3/2)·F·M of kinetic energy per unit time, M being its total mass.
 
         Parameters
         ----------

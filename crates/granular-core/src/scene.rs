@@ -294,7 +294,9 @@ pub struct WallMaterial {
 /// velocity kicks, so momentum is conserved. Each grain is kicked on average every
 /// `kick_interval` δ̄t with Δv = √(F·δ̄t)·G(0,1) per component, so that every velocity component
 /// diffuses at d⟨v²⟩/dt = F whatever the interval (with every grain kicked at every δt this is
-/// the seed's eq. 5.4).
+/// the seed's eq. 5.4). In a mixture a pair gets the impulses ±ξ·√(mᵢmⱼ), ξ of variance F·δ̄t
+/// per component, so that the gas gains (3/2)·F·M of kinetic energy per unit time (M its total
+/// mass).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Heating {
