@@ -303,7 +303,7 @@ def _run_scene(args: argparse.Namespace) -> int:
         bar = tqdm(total=total, unit=unit, disable=None, dynamic_ncols=True,
                    bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} " + unit + " [{elapsed}<{remaining}]")
     progress = bar
-    start_cycles = sim.cycles
+    start_time, start_cycles = sim.time, sim.cycles
     seconds, snapshots, completed = 0.0, 0, False
     try:
         with writer:
@@ -313,7 +313,8 @@ def _run_scene(args: argparse.Namespace) -> int:
             for stop in stops:
                 start = _time.perf_counter()
                 # Cycles are counted through any scheduled change of frequency, as run() counts them.
-                left = {unit: max(0.0, stop - (sim.time if unit == "time" else sim.cycles - start_cycles))}
+                done = sim.time - start_time if unit == "time" else sim.cycles - start_cycles
+                left = {unit: max(0.0, stop - done)}
                 if args.slabs is None:
                     sim.run(**left, progress=progress)
                 else:
