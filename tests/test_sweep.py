@@ -108,6 +108,27 @@ def test_replicas_progress_bar(capsys):
     gr.run_replicas([], time=1.0)
 
 
+class Tally:
+    """A progress bar that only adds up what it is advanced by."""
+
+    def __init__(self):
+        self.n = 0.0
+
+    def update(self, amount):
+        self.n += amount
+
+
+def test_replicas_progress_in_cycles_follows_a_change_of_frequency():
+    # It used to count time over the first period: 7 cycles for 4 after the frequency doubled.
+    layer = gr.Scene.vibrated_layer(lx=5, ly=5, depth=1, f_star=0.2)
+    scene = layer.with_schedule([gr.Change(1, frequency=2 * layer.frequency)])
+    tally, single = Tally(), Tally()
+    gr.run_replicas([gr.Simulation(scene), gr.Simulation(scene)], cycles=4, progress=tally)
+    assert tally.n == pytest.approx(8.0, abs=1e-9)
+    gr.Simulation(scene).run(cycles=4, progress=single)
+    assert single.n == pytest.approx(4.0, abs=1e-9)
+
+
 def test_ctrl_c_interrupts_replicas_and_leaves_them_usable(ctrl_c):
     scenes = [gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=seed) for seed in (1, 2)]
     sims = [gr.Simulation(s) for s in scenes]

@@ -96,18 +96,18 @@ def advance(simulations: list[Simulation], name: str, value: float | int, progre
 
     start_time = [n.time for n in natives]
     start_events = [n.counters["events"] for n in natives]
-    periods = [simulations[k].scene.period for k in running]
+    start_cycles = [n.cycles for n in natives]
     bar, own_bar = _progress_bar(progress, value * len(natives), UNITS[name])
     shown = 0.0
 
-    def report(times: list[float], events: list[int]) -> None:
+    def report(times: list[float], events: list[int], cycles: list[float | None]) -> None:
         nonlocal shown
         if name == "events":
             now = sum(e - e0 for e, e0 in zip(events, start_events))
         elif name == "time":
             now = sum(t - t0 for t, t0 in zip(times, start_time))
         else:
-            now = sum((t - t0) / p for t, t0, p in zip(times, start_time, periods))
+            now = sum(c - c0 for c, c0 in zip(cycles, start_cycles))
         bar.update(now - shown)
         shown = now
 
@@ -137,15 +137,16 @@ def _towards_cycles(natives: list, targets: list[float], report: Any) -> list:
     outcomes: list = [None] * len(natives)
     times = [n.time for n in natives]
     events = [n.counters["events"] for n in natives]
+    cycles = [n.cycles for n in natives]
     last_stop = [math.nan] * len(natives)
     left = list(range(len(natives)))
     while left:
         stops = [natives[k].stop_towards_cycles(targets[k]) for k in left]
 
-        def stretch(now: list[float], counts: list[int]) -> None:
-            for k, t, e in zip(left, now, counts):
-                times[k], events[k] = t, e
-            report(times, events)
+        def stretch(now: list[float], counts: list[int], turned: list[float | None]) -> None:
+            for k, t, e, c in zip(left, now, counts, turned):
+                times[k], events[k], cycles[k] = t, e, c
+            report(times, events, cycles)
 
         results = _granular.advance_replicas(
             [natives[k] for k in left], until=[t for t, _ in stops], max_events=[NO_LIMIT] * len(left),

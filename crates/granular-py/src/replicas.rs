@@ -40,7 +40,7 @@ fn panic_text(payload: &(dyn Any + Send)) -> &str {
 /// Advances `simulations[k]` to absolute time `until[k]` (√(σ/g), may be inf) or by
 /// `max_events[k]` events, whichever comes first, all together in chunks of at most
 /// `chunk_events` events per replica. After each chunk `progress`, if given, is called with
-/// the times and event counts of all simulations. Returns, for each simulation in order,
+/// the times, event counts and drive cycles (None without a plate) of all simulations. Returns, for each simulation in order,
 /// True when it reached its time, False when its event budget ran out first, or the
 /// exception (RunError) that stopped it.
 #[pyfunction]
@@ -143,7 +143,8 @@ pub(crate) fn advance_replicas<'py>(
         if let Some(progress) = &progress {
             let times: Vec<f64> = refs.iter().map(|r| r.inner.time()).collect();
             let events: Vec<u64> = refs.iter().map(|r| r.inner.counters().events).collect();
-            progress.call1((times, events))?;
+            let cycles: Vec<Option<f64>> = refs.iter().map(|r| r.inner.cycles()).collect();
+            progress.call1((times, events, cycles))?;
         }
         py.check_signals()?;
     }
