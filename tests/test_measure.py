@@ -184,6 +184,14 @@ def test_progress_bars_follow_a_sampled_run(layer_scene, capsys):
     assert bar.n == pytest.approx(1.5, rel=1e-12)
 
 
+def test_a_callable_that_uses_the_simulation_during_its_sample_is_told_to_read_its_snapshot(layer_scene):
+    sim = gr.Simulation(layer_scene)
+    with pytest.raises(RuntimeError, match="during its own sample.*reads the Snapshot it is given"):
+        sim.sample(lambda snap: sim.time, cycles=1, phases=[0.5])
+    sim.run(cycles=1)
+    assert sim.cycles == pytest.approx(1.5, abs=1e-9)
+
+
 def test_an_observer_that_raises_stops_the_run_at_its_sample_and_it_goes_on(layer_scene):
     sim = gr.Simulation(layer_scene)
     slabs = obs.SlabFields(dz=0.5, z_max=12.0)

@@ -257,7 +257,19 @@ class Simulation:
         if self._scene_json is None:
             self._scene_json = self._scene.to_json()
         scene_json = self._scene_json
-        return lambda data: function(Snapshot._from_native(data, scene_json))
+
+        def call(data: Any) -> None:
+            try:
+                function(Snapshot._from_native(data, scene_json))
+            except RuntimeError as error:
+                # The engine holds the simulation while it runs: pyo3 says only that it is borrowed.
+                if "borrowed" in str(error):
+                    raise RuntimeError(f"{function!r} used the simulation during its own sample(); a callable "
+                                       "reads the Snapshot it is given (the simulation is free again once "
+                                       "sample() returns)") from error
+                raise
+
+        return call
 
     # ----------------------------------------------------------------------------- measuring
 
