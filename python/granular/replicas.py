@@ -75,16 +75,19 @@ def advance(simulations: list[Simulation], name: str, value: float | int, progre
     parallel; returns, for each, None or the exception that stopped it (its run or, for
     ``cycles``, a missing plate)."""
     failures: list = [None] * len(simulations)
-    natives, until, budgets, running = [], [], [], []
+    # Each replica's end: an absolute time, or its cycles in all, which the engine counts
+    # through any scheduled change of frequency on the way.
+    natives, ends, budgets, running = [], [], [], []
     for k, sim in enumerate(simulations):
         native = sim._native
         try:
             if name == "events":
-                until.append(math.inf)
+                ends.append(math.inf)
             elif name == "time":
-                until.append(native.time + value)
+                ends.append(native.time + value)
             else:
-                until.append(native.time_after_cycles(value))
+                native.time_after_cycles(value)
+                ends.append(native.cycles + value)
         except _granular.SceneError as error:
             failures[k] = error
             continue
@@ -114,13 +117,9 @@ def advance(simulations: list[Simulation], name: str, value: float | int, progre
     # Each replica's chunk is a single run's: the engine tells jammed grains by events counted
     # within one call, so smaller chunks would hide what a single run reports.
     try:
-        if name == "cycles":
-            targets = [n.cycles + value for n in natives]
-            outcomes = _towards_cycles(natives, targets, None if bar is None else report)
-        else:
-            outcomes = _granular.advance_replicas(natives, until=until, max_events=budgets,
-                                                  chunk_events=CHUNK_EVENTS,
-                                                  progress=None if bar is None else report)
+        outcomes = _granular.advance_replicas(natives, **{"cycles" if name == "cycles" else "until": ends},
+                                              max_events=budgets, chunk_events=CHUNK_EVENTS,
+                                              progress=None if bar is None else report)
     finally:
         if own_bar:
             bar.close()
@@ -128,36 +127,3 @@ def advance(simulations: list[Simulation], name: str, value: float | int, progre
         if isinstance(outcome, BaseException):
             failures[k] = outcome
     return failures
-
-
-def _towards_cycles(natives: list, targets: list[float], report: Any) -> list:
-    """Advances ``natives[k]`` until its drive has turned ``targets[k]`` cycles in all, as
-    ``Simulation.run(cycles=...)`` does: in stretches that end at each scheduled change, after
-    which the cycles left may take another time. Returns the outcomes of the last stretch."""
-    outcomes: list = [None] * len(natives)
-    times = [n.time for n in natives]
-    events = [n.counters["events"] for n in natives]
-    cycles = [n.cycles for n in natives]
-    last_stop = [math.nan] * len(natives)
-    left = list(range(len(natives)))
-    while left:
-        stops = [natives[k].stop_towards_cycles(targets[k]) for k in left]
-
-        def stretch(now: list[float], counts: list[int], turned: list[float | None]) -> None:
-            for k, t, e, c in zip(left, now, counts, turned):
-                times[k], events[k], cycles[k] = t, e, c
-            report(times, events, cycles)
-
-        results = _granular.advance_replicas(
-            [natives[k] for k in left], until=[t for t, _ in stops], max_events=[NO_LIMIT] * len(left),
-            chunk_events=CHUNK_EVENTS, progress=None if report is None else stretch)
-        going = []
-        for k, (stop, last), result in zip(left, stops, results):
-            # A change at the stop of the stretch before has been applied there.
-            if result is True and not last and stop != last_stop[k]:
-                last_stop[k] = stop
-                going.append(k)
-            else:
-                outcomes[k] = result
-        left = going
-    return outcomes

@@ -91,12 +91,10 @@ class Simulation:
         elif name == "time":
             until = start_time + value
         else:
-            # Refuses a scene without a plate and negative cycles, by name; the cycles are then
-            # counted through any scheduled change of frequency on the way, in stretches that
-            # end at each change (as run_replicas counts them).
+            # Refuses a scene without a plate and negative cycles, by name; the engine then
+            # counts the cycles through any scheduled change of frequency on the way.
             self._native.time_after_cycles(value)
             target = self._native.cycles + value
-            until, last = self._native.stop_towards_cycles(target)
 
         bar, own_bar = _progress_bar(progress, value, UNITS[name])
         try:
@@ -106,18 +104,15 @@ class Simulation:
                 if chunk == 0:
                     break
                 before = self._native.counters["events"]
-                reached = self._native.advance(until, chunk)
+                if name == "cycles":
+                    reached = self._native.advance_cycles(target, chunk)
+                else:
+                    reached = self._native.advance(until, chunk)
                 done = self._native.counters["events"] - before
                 if bar is not None:
                     now = self._measure(name, start_time, start_events, start_cycles)
                     bar.update(now - shown)
                     shown = now
-                if reached and name == "cycles" and not last:
-                    # At a scheduled change, applied: the cycles left take a time found anew.
-                    previous = until
-                    until, last = self._native.stop_towards_cycles(target)
-                    last = last or until == previous
-                    continue
                 if reached:
                     break
                 if budget is not None:

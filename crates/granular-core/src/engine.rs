@@ -267,6 +267,33 @@ pub enum Progress {
     EventBudgetUsed,
 }
 
+/// Where a run ends: at an absolute time, or at a count of drive cycles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum End {
+    /// At this absolute time (√(σ/g)).
+    Time(f64),
+    /// When the drive has turned this many cycles in all, counted through scheduled changes
+    /// of frequency as [`Simulation::cycles`] counts them.
+    Cycles(f64),
+}
+
+impl From<f64> for End {
+    fn from(time: f64) -> End {
+        End::Time(time)
+    }
+}
+
+impl End {
+    /// The end as far as it is known now, as an absolute time, and whether that is final
+    /// (false: a scheduled change comes first, and the end is found again past it).
+    pub fn stop(self, sim: &Simulation) -> Result<(f64, bool)> {
+        match self {
+            End::Time(t) => Ok((t, true)),
+            End::Cycles(c) => sim.stop_towards_cycles(c),
+        }
+    }
+}
+
 /// What a pair prediction reads of a neighbour, in one 64-byte cache line: its position and
 /// velocity at its own time `t`, and the time of its stored event, which a contact with it
 /// must come before. The radius is its species' (`Simulation::radii`): kept here, it would
@@ -908,6 +935,28 @@ impl Simulation {
     /// simulation is left at that instant.
     pub fn advance(&mut self, until: f64, max_events: u64) -> Result<Progress> {
         self.dispatch(|s| s.run(until, max_events))
+    }
+
+    /// [`advance`](Self::advance) to `end`, at most `max_events` events: to a count of drive
+    /// cycles in stretches that end at each scheduled change on the way, after which the
+    /// cycles left may take another time.
+    pub fn advance_towards(&mut self, end: impl Into<End>, max_events: u64) -> Result<Progress> {
+        let end = end.into();
+        let mut left = max_events;
+        let mut previous = f64::NAN;
+        loop {
+            let (stop, last) = end.stop(self)?;
+            let before = self.counters.events;
+            if self.advance(stop, left)? == Progress::EventBudgetUsed {
+                return Ok(Progress::EventBudgetUsed);
+            }
+            left -= self.counters.events - before;
+            // The same stop again: the change there is applied and the end is within rounding.
+            if last || stop == previous {
+                return Ok(Progress::ReachedTime);
+            }
+            previous = stop;
+        }
     }
 
     pub fn scene(&self) -> &Scene {

@@ -31,7 +31,9 @@ pub mod scene;
 pub mod snapshot;
 
 pub use collision::{Material, RestitutionLaw};
-pub use engine::{BoundaryMomentum, CollisionRecord, Counters, Diagnostics, Progress, Simulation};
+pub use engine::{
+    BoundaryMomentum, CollisionRecord, Counters, Diagnostics, End, Progress, Simulation,
+};
 pub use error::{Error, Result};
 pub use plate::Drive;
 pub use scene::{Collapse, Container, Numerics, Scene, Side, Species, Vertical};

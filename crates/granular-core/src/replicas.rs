@@ -20,14 +20,15 @@ use std::borrow::BorrowMut;
 
 use rayon::prelude::*;
 
-use crate::engine::{Progress, Simulation};
+use crate::engine::{End, Progress, Simulation};
 use crate::error::Result;
 
-/// Where one replica's call to [`Simulation::advance`] stops: at absolute time `until` (may
-/// be +∞) or after `max_events` events, whichever comes first.
+/// Where one replica's call to [`Simulation::advance_towards`] stops: at its `end` (an
+/// absolute time, which may be +∞, or a count of drive cycles) or after `max_events` events,
+/// whichever comes first.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stop {
-    pub until: f64,
+    pub end: End,
     pub max_events: u64,
 }
 
@@ -38,7 +39,13 @@ pub fn advance_all<S>(sims: &mut [S], until: f64, max_events: u64) -> Vec<Result
 where
     S: BorrowMut<Simulation> + Send,
 {
-    let stops = vec![Stop { until, max_events }; sims.len()];
+    let stops = vec![
+        Stop {
+            end: End::Time(until),
+            max_events
+        };
+        sims.len()
+    ];
     advance_each(sims, &stops)
 }
 
@@ -64,6 +71,6 @@ where
     sims.par_iter_mut()
         .with_max_len(1)
         .zip(stops.par_iter())
-        .map(|(sim, stop)| sim.borrow_mut().advance(stop.until, stop.max_events))
+        .map(|(sim, stop)| sim.borrow_mut().advance_towards(stop.end, stop.max_events))
         .collect()
 }

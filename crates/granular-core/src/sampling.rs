@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::engine::End;
 use crate::engine::{Progress, Simulation};
 use crate::error::{check_positive, Error, Result};
 
@@ -76,45 +77,6 @@ impl Sampling {
     }
 }
 
-/// Where a sampled run ends.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum End {
-    /// At this absolute time (√(σ/g)).
-    Time(f64),
-    /// When the drive has turned this many cycles in all, counted through scheduled changes
-    /// of frequency as [`Simulation::cycles`] counts them.
-    Cycles(f64),
-}
-
-impl From<f64> for End {
-    fn from(time: f64) -> End {
-        End::Time(time)
-    }
-}
-
-impl End {
-    /// The end as far as it is known now, as an absolute time, and whether that is final
-    /// (false: a scheduled change comes first, and the end is found again past it).
-    fn stop(self, sim: &Simulation) -> Result<(f64, bool)> {
-        match self {
-            End::Time(t) => Ok((t, true)),
-            End::Cycles(c) => sim.stop_towards_cycles(c),
-        }
-    }
-
-    fn validate(self, sim: &Simulation) -> Result<()> {
-        match self {
-            End::Time(t) if !t.is_finite() => Err(Error::invalid(
-                "until",
-                t,
-                "a sampled run needs a finite end time",
-            )),
-            End::Time(_) => Ok(()),
-            End::Cycles(c) => sim.stop_towards_cycles(c).map(|_| ()),
-        }
-    }
-}
-
 /// Runs `sim` to `end` (an absolute time, or a count of drive cycles), handing it to `on` at
 /// every sampling instant and now and then between. Returns the number of samples taken. An
 /// error from `on` stops the run there and is returned; the simulation stays usable.
@@ -130,21 +92,28 @@ pub fn run_sampled(
 ) -> Result<u64> {
     sampling.validate()?;
     let end = end.into();
-    end.validate(sim)?;
+    match end {
+        End::Time(t) if !t.is_finite() => {
+            return Err(Error::invalid(
+                "until",
+                t,
+                "a sampled run needs a finite end time",
+            ))
+        }
+        // Refuses a scene without a plate and a target that is not finite, by name.
+        End::Cycles(_) => {
+            end.stop(sim)?;
+        }
+        End::Time(_) => {}
+    }
     let mut samples = 0;
     match sampling {
         Sampling::Events { events } => loop {
             let target = sim.counters().events + events;
-            let mut previous = f64::NAN;
             while sim.counters().events < target {
                 let left = target - sim.counters().events;
-                let (stop, last) = end.stop(sim)?;
-                if sim.advance(stop, left.min(PROGRESS_EVENTS))? == Progress::ReachedTime {
-                    if last || stop == previous {
-                        return Ok(samples);
-                    }
-                    previous = stop;
-                    continue;
+                if sim.advance_towards(end, left.min(PROGRESS_EVENTS))? == Progress::ReachedTime {
+                    return Ok(samples);
                 }
                 if sim.counters().events < target {
                     on(Step::Progress(sim))?;
@@ -156,7 +125,7 @@ pub fn run_sampled(
         Sampling::Interval { interval } => {
             let start = sim.time();
             for k in 1u64.. {
-                if !reach_time(sim, start + k as f64 * interval, end, &mut on)? {
+                if !reach(sim, End::Time(start + k as f64 * interval), end, &mut on)? {
                     break;
                 }
                 samples += 1;
@@ -193,41 +162,34 @@ pub fn run_sampled(
             return Ok(samples);
         }
     }
-    reach_end(sim, end, &mut on)?;
+    reach(sim, End::Time(f64::INFINITY), end, &mut on)?;
     Ok(samples)
 }
 
-/// Advances to absolute time `t` if the run's end does not come first (true), else to the end
-/// (false).
-fn reach_time(
+/// Advances to `goal` or to the run's `end`, whichever comes first, through the scheduled
+/// changes on the way; true if it reached the goal.
+fn reach(
     sim: &mut Simulation,
-    t: f64,
+    goal: End,
     end: End,
     on: &mut impl FnMut(Step<'_>) -> Result<()>,
 ) -> Result<bool> {
     let mut previous = f64::NAN;
     loop {
-        let (stop, last) = end.stop(sim)?;
-        if t <= stop {
-            advance_to(sim, t, on)?;
-            return Ok(true);
-        }
+        let (to_goal, goal_last) = goal.stop(sim)?;
+        let (to_end, end_last) = end.stop(sim)?;
+        let (stop, last, reached) = if to_goal <= to_end {
+            (to_goal, goal_last, true)
+        } else {
+            (to_end, end_last, false)
+        };
         advance_to(sim, stop, on)?;
-        // The same stop again: the change there is applied and the end is within rounding.
+        // The same stop again: the change there is applied and the stop is within rounding.
         if last || stop == previous {
-            return Ok(false);
+            return Ok(reached);
         }
         previous = stop;
     }
-}
-
-/// Advances to the run's end, through the scheduled changes on the way.
-fn reach_end(
-    sim: &mut Simulation,
-    end: End,
-    on: &mut impl FnMut(Step<'_>) -> Result<()>,
-) -> Result<()> {
-    reach_time(sim, f64::INFINITY, end, on).map(|_| ())
 }
 
 /// Advances to the first instant at which the drive has done `target` cycles, or to the run's
@@ -238,25 +200,8 @@ fn reach_cycle(
     end: End,
     on: &mut impl FnMut(Step<'_>) -> Result<()>,
 ) -> Result<bool> {
-    let mut previous = f64::NAN;
-    loop {
-        // A scheduled change on the way may alter the frequency: go to it, then aim again.
-        let (stop, last) = sim.stop_towards_cycles(target)?;
-        let (end_stop, end_last) = end.stop(sim)?;
-        if stop > end_stop {
-            advance_to(sim, end_stop, on)?;
-            if end_last || end_stop == previous {
-                return Ok(false);
-            }
-            previous = end_stop;
-            continue;
-        }
-        advance_to(sim, stop, on)?;
-        // The same stop again: the change there is applied and the target is within rounding.
-        if last || stop == previous {
-            break;
-        }
-        previous = stop;
+    if !reach(sim, End::Cycles(target), end, on)? {
+        return Ok(false);
     }
     // Rounding may leave the clock a hair before the instant, where the phase reads 0.999…
     // instead of 0: step on by the time's resolution.

@@ -146,23 +146,24 @@ fn against_wall(v: DVec3, w: DVec3, wall: DVec3, n: DVec3, e: f64, beta0: f64) -
     )
 }
 
+/// Runs the grain of [`wall_hit`] to its wall and checks its velocity and spin just after
+/// against [`against_wall`] with the wall moving at `wall`. It flies freely until then: it
+/// hits at t = 1.25 with v_z = −g t and ω = 0. Returns the time of the hit.
+fn assert_walton_at_the_wall(sim: &mut Simulation, wall: impl Fn(f64) -> DVec3) -> f64 {
+    run_until(sim, |s| s.counters().wall_collisions == 1);
+    let t = sim.time();
+    assert!((t - 1.25).abs() < 1e-12, "hit at {t}");
+    let before = DVec3::new(2.0, 0.5, -t);
+    let (v, w) = against_wall(before, DVec3::ZERO, wall(t), -DVec3::X, 0.5, 0.35);
+    assert_close("velocity", sim.velocity(0), v);
+    assert_close("angular velocity", sim.angular_velocity(0), w);
+    t
+}
+
 #[test]
 fn a_wall_collision_takes_the_species_wall_material_and_the_inertia_two_fifths() {
     let (mut sim, _) = wall_hit(false);
-    run_until(&mut sim, |s| s.counters().wall_collisions == 1);
-    // The grain flies freely to the wall: at the impact, v_z = −g t and ω = 0.
-    let t = sim.time();
-    assert!((t - 1.25).abs() < 1e-12, "hit at {t}");
-    let (v, w) = against_wall(
-        DVec3::new(2.0, 0.5, -t),
-        DVec3::ZERO,
-        DVec3::ZERO,
-        -DVec3::X,
-        0.5,
-        0.35,
-    );
-    assert_close("velocity", sim.velocity(0), v);
-    assert_close("angular velocity", sim.angular_velocity(0), w);
+    let t = assert_walton_at_the_wall(&mut sim, |_| DVec3::ZERO);
     // The contact point's tangential velocity is −β₀ times what it was.
     let contact = 0.5 * DVec3::X;
     let slip = sim.velocity(0) + sim.angular_velocity(0).cross(contact);
@@ -176,20 +177,8 @@ fn a_wall_collision_takes_the_species_wall_material_and_the_inertia_two_fifths()
 #[test]
 fn a_wall_that_shakes_with_the_plate_enters_the_friction_with_its_velocity() {
     let (mut sim, drive) = wall_hit(true);
-    run_until(&mut sim, |s| s.counters().wall_collisions == 1);
-    let t = sim.time();
-    assert!((t - 1.25).abs() < 1e-12, "hit at {t}");
     let omega = std::f64::consts::TAU * drive.frequency;
-    let wall = DVec3::new(0.0, 0.0, drive.amplitude * omega * (omega * t).cos());
-    assert!(wall.z.abs() > 0.5, "the wall moves at {wall} then");
-    let (v, w) = against_wall(
-        DVec3::new(2.0, 0.5, -t),
-        DVec3::ZERO,
-        wall,
-        -DVec3::X,
-        0.5,
-        0.35,
-    );
-    assert_close("velocity", sim.velocity(0), v);
-    assert_close("angular velocity", sim.angular_velocity(0), w);
+    let wall = |t: f64| DVec3::new(0.0, 0.0, drive.amplitude * omega * (omega * t).cos());
+    let t = assert_walton_at_the_wall(&mut sim, wall);
+    assert!(wall(t).z.abs() > 0.5, "the wall moved at {} then", wall(t));
 }

@@ -5,7 +5,7 @@ mod common;
 use granular_core::replicas::{advance_all, advance_each, Stop};
 use granular_core::scene::Grains;
 use granular_core::{
-    presets, Container, Counters, Error, Progress, Scene, Side, Simulation, Snapshot, Vertical,
+    presets, Container, Counters, End, Error, Progress, Scene, Side, Simulation, Snapshot, Vertical,
 };
 
 /// Everything a trajectory has reached, floats as bits (so −0 and +0 differ and NaN equals
@@ -123,19 +123,19 @@ fn chunked_replicas_with_their_own_stops_match_single_runs() {
     let scenes = heated_gases();
     let stops = [
         Stop {
-            until: 1.5,
+            end: End::Time(1.5),
             max_events: u64::MAX,
         },
         Stop {
-            until: 2.5,
+            end: End::Time(2.5),
             max_events: u64::MAX,
         },
         Stop {
-            until: f64::INFINITY,
+            end: End::Time(f64::INFINITY),
             max_events: 12_345,
         },
         Stop {
-            until: 0.5,
+            end: End::Time(0.5),
             max_events: u64::MAX,
         },
     ];
@@ -144,7 +144,7 @@ fn chunked_replicas_with_their_own_stops_match_single_runs() {
         .zip(&stops)
         .map(|(scene, stop)| {
             let mut sim = Simulation::new(scene.clone()).unwrap();
-            sim.advance(stop.until, stop.max_events).unwrap();
+            sim.advance_towards(stop.end, stop.max_events).unwrap();
             state(&sim)
         })
         .collect();
@@ -166,7 +166,7 @@ fn chunked_replicas_with_their_own_stops_match_single_runs() {
         let chunk: Vec<Stop> = active
             .iter()
             .map(|&k| Stop {
-                until: stops[k].until,
+                end: stops[k].end,
                 max_events: left[k].min(CHUNK),
             })
             .collect();

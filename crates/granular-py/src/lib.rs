@@ -18,7 +18,7 @@ use granular_core::plate::Modulation;
 use granular_core::presets::{self, LayerContainer, VibratedLayer};
 use granular_core::scene::{Change, Heating, PairMaterial, Setting, Shape, WallMaterial};
 use granular_core::{
-    Counters, Diagnostics, Drive, Material, Progress, RestitutionLaw, Side, Species, Vertical,
+    Counters, Diagnostics, Drive, End, Material, Progress, RestitutionLaw, Side, Species, Vertical,
 };
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -896,11 +896,13 @@ impl PySimulation {
         Ok(progress.map_err(core_error)? == Progress::ReachedTime)
     }
 
-    /// Where a run towards `target` cycles in all stops next: (absolute time, true) where the
-    /// drive reaches them at its present frequency, or (time of the next scheduled change,
-    /// false) if that comes first.
-    fn stop_towards_cycles(&self, target: f64) -> PyResult<(f64, bool)> {
-        self.inner.stop_towards_cycles(target).map_err(core_error)
+    /// As `advance`, until the drive has turned `target` cycles in all (counted through
+    /// scheduled changes of frequency). Returns True when they were reached.
+    fn advance_cycles(&mut self, py: Python<'_>, target: f64, max_events: u64) -> PyResult<bool> {
+        let sim = &mut self.inner;
+        let progress = py.detach(move || sim.advance_towards(End::Cycles(target), max_events));
+        py.check_signals()?;
+        Ok(progress.map_err(core_error)? == Progress::ReachedTime)
     }
 
     /// Absolute simulated time, in √(σ/g).

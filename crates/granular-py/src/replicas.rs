@@ -13,7 +13,8 @@ use std::any::Any;
 use std::panic::{self, AssertUnwindSafe};
 
 use granular_core::replicas::{advance_each, Stop};
-use granular_core::{Progress, Simulation};
+use granular_core::{End, Progress, Simulation};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyBool;
 
@@ -37,24 +38,35 @@ fn panic_text(payload: &(dyn Any + Send)) -> &str {
         .unwrap_or("no message")
 }
 
-/// Advances `simulations[k]` to absolute time `until[k]` (√(σ/g), may be inf) or by
-/// `max_events[k]` events, whichever comes first, all together in chunks of at most
-/// `chunk_events` events per replica. After each chunk `progress`, if given, is called with
-/// the times, event counts and drive cycles (None without a plate) of all simulations. Returns, for each simulation in order,
-/// True when it reached its time, False when its event budget ran out first, or the
-/// exception (RunError) that stopped it.
+/// Advances `simulations[k]` to absolute time `until[k]` (√(σ/g), may be inf), or until its
+/// drive has turned `cycles[k]` in all (counted through scheduled changes; exactly one of the
+/// two lists), or by `max_events[k]` events, whichever comes first, all together in chunks of
+/// at most `chunk_events` events per replica. After each chunk `progress`, if given, is called
+/// with the times, event counts and drive cycles (None without a plate) of all simulations.
+/// Returns, for each simulation in order, True when it reached its end, False when its event
+/// budget ran out first, or the exception (RunError) that stopped it.
 #[pyfunction]
-#[pyo3(signature = (simulations, *, until, max_events, chunk_events, progress=None))]
+#[pyo3(signature = (simulations, *, until=None, cycles=None, max_events, chunk_events, progress=None))]
 pub(crate) fn advance_replicas<'py>(
     py: Python<'py>,
     simulations: Vec<Bound<'py, PySimulation>>,
-    until: Vec<f64>,
+    until: Option<Vec<f64>>,
+    cycles: Option<Vec<f64>>,
     max_events: Vec<u64>,
     chunk_events: u64,
     progress: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Vec<Py<PyAny>>> {
     let n = simulations.len();
-    for (name, len) in [("until", until.len()), ("max_events", max_events.len())] {
+    let (name, ends) = match (until, cycles) {
+        (Some(t), None) => ("until", t.into_iter().map(End::Time).collect::<Vec<_>>()),
+        (None, Some(c)) => ("cycles", c.into_iter().map(End::Cycles).collect()),
+        _ => {
+            return Err(PyValueError::new_err(
+                "advance_replicas takes exactly one of until= or cycles=",
+            ))
+        }
+    };
+    for (name, len) in [(name, ends.len()), ("max_events", max_events.len())] {
         if len != n {
             return Err(invalid(
                 name,
@@ -79,14 +91,21 @@ pub(crate) fn advance_replicas<'py>(
         .iter()
         .map(|s| s.try_borrow_mut())
         .collect::<Result<_, _>>()?;
-    for (k, (r, &t)) in refs.iter().zip(&until).enumerate() {
-        let now = r.inner.time();
-        if t.is_nan() || t < now {
-            return Err(invalid(
-                format!("until[{k}]"),
-                t,
-                format!("must not be NaN nor before the simulation's current time ({now})"),
-            ));
+    for (k, (r, &end)) in refs.iter().zip(&ends).enumerate() {
+        match end {
+            End::Time(t) => {
+                let now = r.inner.time();
+                if t.is_nan() || t < now {
+                    return Err(invalid(
+                        format!("until[{k}]"),
+                        t,
+                        format!("must not be NaN nor before the simulation's current time ({now})"),
+                    ));
+                }
+            }
+            End::Cycles(_) => {
+                end.stop(&r.inner).map_err(core_error)?;
+            }
         }
     }
 
@@ -111,7 +130,7 @@ pub(crate) fn advance_replicas<'py>(
         let stops: Vec<Stop> = active
             .iter()
             .map(|&k| Stop {
-                until: until[k],
+                end: ends[k],
                 max_events: left[k].min(chunk_events),
             })
             .collect();
