@@ -6,9 +6,16 @@ use granular_core::presets::{
 };
 use granular_core::Simulation;
 
-/// Granular temperature m⟨|c|²⟩/3 and Sonine coefficient a₂ = 3⟨c⁴⟩/(5⟨c²⟩²) − 1 of one
-/// configuration of unit grains, and the magnitude of the total momentum.
-fn moments(sim: &Simulation) -> (f64, f64, f64) {
+/// Granular temperature m⟨|c|²⟩/3 of one configuration of unit grains, and the magnitude of
+/// the total momentum.
+fn temperature_and_momentum(sim: &Simulation) -> (f64, f64) {
+    let (c2, _, p) = raw_moments(sim);
+    (c2 / 3.0, p)
+}
+
+/// ⟨c²⟩ and ⟨c⁴⟩ over the grains of one configuration, c measured from the mean velocity, and
+/// the magnitude of the total momentum.
+fn raw_moments(sim: &Simulation) -> (f64, f64, f64) {
     let n = sim.n() as f64;
     let p = sim.momentum();
     let mean = p / n;
@@ -18,21 +25,30 @@ fn moments(sim: &Simulation) -> (f64, f64, f64) {
         c2 += c;
         c4 += c * c;
     }
-    let (c2, c4) = (c2 / n, c4 / n);
-    (c2 / 3.0, 0.6 * c4 / (c2 * c2) - 1.0, p.length())
+    (c2 / n, c4 / n, p.length())
 }
 
-/// Mean and standard error from ten batch means (samples a few collisions apart are
-/// correlated; batches of tens of samples are not).
-fn batch_mean(values: &[f64]) -> (f64, f64) {
+/// Mean and standard error of `estimate` over ten batches of consecutive samples (samples a
+/// few collisions apart are correlated; batches of tens of samples are not).
+fn batch_mean<T>(samples: &[T], estimate: impl Fn(&[T]) -> f64) -> (f64, f64) {
     let batches = 10;
-    let per = values.len() / batches;
+    let per = samples.len() / batches;
     let means: Vec<f64> = (0..batches)
-        .map(|b| values[b * per..(b + 1) * per].iter().sum::<f64>() / per as f64)
+        .map(|b| estimate(&samples[b * per..(b + 1) * per]))
         .collect();
     let m = means.iter().sum::<f64>() / batches as f64;
     let var = means.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (batches - 1) as f64;
     (m, (var / batches as f64).sqrt())
+}
+
+/// a₂ of a batch of configurations from their pooled moments, 3⟨c⁴⟩/(5⟨c²⟩²) − 1 over all
+/// their grains. Taking the ratio in each configuration first would bias a₂ by about
+/// −(2/3 + 5a₂)/N (the ratio's own scatter over N grains: −0.006 at N = 128, e = 0.5).
+fn pooled_a2(batch: &[(f64, f64)]) -> f64 {
+    let k = batch.len() as f64;
+    let c2 = batch.iter().map(|m| m.0).sum::<f64>() / k;
+    let c4 = batch.iter().map(|m| m.1).sum::<f64>() / k;
+    0.6 * c4 / (c2 * c2) - 1.0
 }
 
 fn collisions_per_grain(sim: &Simulation) -> f64 {
@@ -53,20 +69,21 @@ fn steady_state(n: usize, packing_fraction: f64, e: f64, samples: usize, seed: u
     while collisions_per_grain(&sim) < 20.0 {
         sim.advance(sim.time() + interval, u64::MAX).unwrap();
     }
-    let (mut a2, mut temperature) = (Vec::new(), Vec::new());
+    let mut configurations = Vec::new();
     let mut largest_momentum = 0.0f64;
     for _ in 0..samples {
         sim.advance(sim.time() + interval, u64::MAX).unwrap();
-        let (t, a, p) = moments(&sim);
-        temperature.push(t);
-        a2.push(a);
+        let (c2, c4, p) = raw_moments(&sim);
+        configurations.push((c2, c4));
         largest_momentum = largest_momentum.max(p);
     }
     assert!(sim.counters().kicks > 0);
     assert!(sim.largest_overlap().0 <= 1e-10);
     Steady {
-        a2: batch_mean(&a2),
-        temperature: batch_mean(&temperature),
+        a2: batch_mean(&configurations, pooled_a2),
+        temperature: batch_mean(&configurations, |batch| {
+            batch.iter().map(|m| m.0 / 3.0).sum::<f64>() / batch.len() as f64
+        }),
         largest_momentum,
     }
 }
@@ -83,10 +100,11 @@ fn report(label: &str, s: &Steady, theory: f64) {
 /// frequency, first Sonine correction of the loss): the preset's F is chosen for T = 1, which
 /// must hold within three standard errors.
 /// At e = 0.9 and φ = 0.0429 the Sonine coefficient agrees with van Noije–Ernst (seed
-/// eq. 5.12) within three standard errors of 300 samples of 2000 grains (±0.003).
+/// eq. 5.12) within three standard errors of 1500 samples of 2000 grains (±0.0012; 3000 samples gave
+/// −0.0120 ± 0.0003 against −0.0118).
 #[test]
 fn heated_gas_at_e_0_9_balances_at_t_1_with_the_van_noije_ernst_a2() {
-    let s = steady_state(2000, 0.0429, 0.9, 300, 2);
+    let s = steady_state(2000, 0.0429, 0.9, 1500, 2);
     let theory = sonine_a2_heated(0.9);
     report("e = 0.9, φ = 0.0429", &s, theory);
     assert!(
@@ -107,13 +125,14 @@ fn heated_gas_at_e_0_9_balances_at_t_1_with_the_van_noije_ernst_a2() {
 }
 
 /// In the dilute limit, where the Boltzmann equation that van Noije and Ernst solve holds,
-/// a₂ at e = 0.5 agrees with theirs within three standard errors (±0.0035).
+/// a₂ at e = 0.5 agrees with theirs within three standard errors of 30 000 samples of 256
+/// grains at φ = 0.005 (±0.001, 4%; the box, 30σ, is about one mean free path).
 #[test]
 fn heated_gas_at_e_0_5_has_the_van_noije_ernst_a2_when_dilute() {
-    let s = steady_state(2000, 0.002, 0.5, 200, 3);
+    let s = steady_state(256, 0.005, 0.5, 30_000, 3);
     let theory = sonine_a2_heated(0.5);
-    report("e = 0.5, φ = 0.002", &s, theory);
-    assert!(s.largest_momentum <= 1e-12 * 2000f64.sqrt());
+    report("e = 0.5, φ = 0.005", &s, theory);
+    assert!(s.largest_momentum <= 1e-12 * 256f64.sqrt());
     assert!(
         (s.a2.0 - theory).abs() <= 3.0 * s.a2.1,
         "a2 {:?} against {theory}",
@@ -168,28 +187,28 @@ fn heated_gas_a2_changes_sign_above_one_over_root_two_at_five_nu_0_as_in_the_see
     );
 }
 
-/// The request at ν₀ and e = 0.5, which this code does not meet: we measure
-/// a₂ = 0.0293 ± 0.0007 (4000 grains; 0.0286–0.0300 with 16 000 and 64 000) against van
-/// Noije–Ernst 0.0256, while the seed reports a few percent at this density. The excess grows
-/// with the box: after removing the estimator's bias of −2/(3N), a₂ = 0.0263 ± 0.0005 in a
-/// box of 11.6σ (128 grains), 0.0265 in 14.5σ, 0.0276 in 18σ, 0.0281 in 29σ and 0.0290 in
-/// 36σ and beyond, so it comes from density and temperature fluctuations longer than a few
-/// mean free paths (cell counts scatter twice as much as at e = 0.9), which the homogeneous
-/// Enskog theory leaves out. It is there within 25 collisions per grain of the start. The
-/// seed's box is 105σ. It is not the kicks' discreteness: with δ̄t = 1/(40ν_E), 1/(10ν_E) and
-/// 3/(10ν_E), a₂ = 0.0289 ± 0.0007, 0.0293 ± 0.0010 and 0.0300 ± 0.0006 (4000 grains). Taking
-/// each grain's c⁴ against its own cell's temperature (estimated without bias from the
-/// cell's other grains) lowers a₂ smoothly with the cell, 0.0289 at 18σ, 0.0277 at 12σ, 0.0264
-/// at 9σ, 0.0234 at 6σ, 0.0205 at 4.6σ: energies are correlated at every scale, and no cell
-/// size gives a plateau to read a homogeneous value from. Nor is it van Noije–Ernst's
-/// truncation alone: a direct simulation Monte Carlo of the homogeneous Boltzmann equation
-/// (10⁵ particles, the same white noise) gives a₂ = 0.0235 ± 0.0003 with kicks every 0.035
-/// collisions per particle and 0.0245 ± 0.0003 every 0.14 (the engine's default is about 0.1),
-/// and −0.0126 ± 0.0002 at e = 0.9 (van Noije–Ernst −0.0118; the engine −0.0133 ± 0.0009):
-/// first Sonine is 5–8% off the Boltzmann value either way, and the engine's excess at e = 0.5
-/// lies above both. Run with `--ignored`.
+/// The request at ν₀ and e = 0.5, which this code does not meet: a₂ = 0.0292 ± 0.0003
+/// in boxes of 36σ (four gases of 4000 grains, moments pooled) against van Noije–Ernst 0.0256,
+/// 14% above, where the seed reports a few percent (in a box of 105σ). What we find:
+/// - The excess comes with density. In boxes of 256 grains a₂ = 0.0261 ± 0.0003 at φ = 0.005,
+///   0.0260 ± 0.0002 at 0.015, 0.0272 ± 0.0003 at 0.03 and 0.0277 ± 0.0003 at 0.0429 (250 grains).
+/// - At ν₀ it grows with the box: 0.0276 ± 0.0003 at 11.6σ (128 grains), 0.0277 at 14.5σ,
+///   0.0288 ± 0.0004 at 23σ, 0.0292 at 36σ; the total energy of these boxes scatters 6–12%
+///   more than that of independent grains. Density and temperature fluctuations longer than a
+///   few mean free paths, which the homogeneous Enskog theory leaves out, add to it.
+/// - It is not the kicks: at φ = 0.005 kicks every 1/(40ν_E) give 0.0261 ± 0.0003, as the
+///   default's 1/(10ν_E) does; at ν₀ and 36σ, 1/(40ν_E) and 3/(10ν_E) give 0.0279 ± 0.0009 and
+///   0.0291 ± 0.0003 (two gases each).
+/// - Nor the theory's truncation: a direct simulation Monte Carlo of the homogeneous
+///   Boltzmann equation with the same white noise (10⁵ particles) gives a₂ = 0.0217, 0.0234,
+///   0.0243 and 0.0247 ± 0.0004 with steps of 0.05, 0.025, 0.0125 and 0.00625 collisions per
+///   particle, about 0.025 in the limit (first Sonine within 2%), and −0.0125 ± 0.0003 at
+///   e = 0.9 (van Noije–Ernst −0.0118), where the engine's dilute gas (φ = 0.005) gives
+///   −0.0127 ± 0.0002.
+///
+/// Run with `--ignored`.
 #[test]
-#[ignore = "known disagreement: a2 is 12–15% above van Noije–Ernst at φ = 0.0429, e = 0.5"]
+#[ignore = "known disagreement: a2 is 8–14% above van Noije–Ernst at φ = 0.0429, e = 0.5"]
 fn heated_gas_at_e_0_5_and_nu_0_has_the_van_noije_ernst_a2() {
     let s = steady_state(4000, 0.0429, 0.5, 400, 1);
     let theory = sonine_a2_heated(0.5);
@@ -231,12 +250,12 @@ fn free_cooling_follows_haffs_law_in_collisions_per_grain() {
             ..sim.scene().grain_grain
         };
         sim.set_materials(material, material).unwrap();
-        let (t0, _, _) = moments(&sim);
+        let (t0, _) = temperature_and_momentum(&sim);
         let start = sim.counters().pair_collisions;
         for (k, &tau) in checkpoints.iter().enumerate() {
             run_to(&mut sim, start + (tau * 500.0) as u64);
             let tau = 2.0 * (sim.counters().pair_collisions - start) as f64 / 1000.0;
-            let (t, _, p) = moments(&sim);
+            let (t, p) = temperature_and_momentum(&sim);
             assert!(p <= 1e-12 * 1000f64.sqrt(), "momentum {p}");
             ratios[k].push(t / (t0 * (-rate * tau).exp()));
         }
@@ -286,7 +305,7 @@ fn case_5_a_strongly_inelastic_gas_clusters_without_collapse() {
         );
     }
     let end = clumping(&sim);
-    let (t, _, p) = moments(&sim);
+    let (t, p) = temperature_and_momentum(&sim);
     println!(
         "e = 0.3: variance/mean of cell counts {start:.2} → {end:.2}, T = {t:.2e}, {:?}",
         sim.counters()
