@@ -252,7 +252,10 @@ class Scene:
         (e < 1) whose velocities get random kicks in opposite pairs, so that momentum stays
         zero, with the strength F = (1 − e²)(1 + 3a₂/16)/3 · ν_E(1) that balances the
         collisional loss at temperature 1 (a₂ of van Noije and Ernst, ν_E the Enskog collision
-        frequency; see :mod:`granular.theory`). The gas stays near temperature 1.
+        frequency; see :mod:`granular.theory`). The gas settles near temperature 1: at e = 0.9,
+        φ = 0.0429 at T = 1.001 ± 0.001; denser or more inelastic gases lose less than Enskog's
+        estimate and settle warmer: 2000 grains at e = 0.5 settle at T = 1.020 at φ = 0.0429 and
+        1.12 at φ = 0.214.
 
         Parameters are those of :meth:`free_cooling` (restitution must be < 1: an elastic gas
         has no loss to balance). :attr:`heating` gives F (in g^{3/2}σ^{1/2}, velocity² per

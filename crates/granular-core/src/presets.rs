@@ -105,8 +105,10 @@ pub fn enskog_collision_frequency(packing_fraction: f64, temperature: f64) -> f6
 }
 
 /// A white-noise-heated gas (seed 5.2): [`free_cooling`]'s grains with the heating strength
-/// that balances their collisional loss at T = 1, so the gas stays near T = 1:
-/// F = (1 − e²)(1 + 3a₂/16)/3 · ν_E(1), a₂ from van Noije and Ernst.
+/// that balances their collisional loss at T = 1: F = (1 − e²)(1 + 3a₂/16)/3 · ν_E(1), a₂
+/// from van Noije and Ernst. The gas settles near T = 1 (1.001 ± 0.001 at e = 0.9, φ = 0.0429);
+/// denser or more inelastic gases lose less than Enskog's estimate and settle warmer (2000
+/// grains at e = 0.5: T = 1.020 at φ = 0.0429, 1.12 at φ = 0.214).
 pub fn heated_gas(n: usize, packing_fraction: f64, restitution: f64, seed: u64) -> Result<Scene> {
     let mut scene = free_cooling(n, packing_fraction, restitution, seed)?;
     let e = restitution;

@@ -124,6 +124,64 @@ fn heated_gas_at_e_0_9_balances_at_t_1_with_the_van_noije_ernst_a2() {
     );
 }
 
+/// The heated gas's own energy budget, where Enskog's estimate of the loss no longer holds
+/// (e = 0.5, φ = 0.0429): in the steady state the collisions dissipate what the kicks inject,
+/// (3/2)·F per unit mass and time. The loss is summed over every recorded collision, (1 − e²)
+/// m v_n²/4 for unit masses (nothing for the few the TC model makes elastic), over ten stretches of 40 collision
+/// times, each much longer than the energy's relaxation (about four); the balance must hold
+/// within three standard errors of their scatter. Enskog's loss at the measured T and van
+/// Noije–Ernst's a₂ is printed beside it: it overestimates, so the gas settles warmer than 1.
+#[test]
+fn heated_gas_dissipates_in_collisions_what_the_kicks_inject() {
+    let (n, phi, e) = (2000, 0.0429, 0.5);
+    let mut sim = Simulation::new(heated_gas(n, phi, e, 8).unwrap()).unwrap();
+    let injection = 1.5 * sim.scene().heating.unwrap().strength;
+    let collision_time = 1.0 / enskog_collision_frequency(phi, 1.0);
+    while collisions_per_grain(&sim) < 20.0 {
+        sim.advance(sim.time() + collision_time, u64::MAX).unwrap();
+    }
+    let stretch = 40.0 * collision_time;
+    let (mut rates, mut temperatures) = (Vec::new(), Vec::new());
+    let mut protected = 0;
+    for _ in 0..10 {
+        let start = sim.time();
+        sim.record_collisions(start, start + stretch, 1 << 22)
+            .unwrap();
+        sim.advance(start + stretch, u64::MAX).unwrap();
+        let (records, dropped) = sim.take_collision_records();
+        assert_eq!(dropped, 0);
+        protected += records.iter().filter(|r| r.protected).count();
+        let loss: f64 = records
+            .iter()
+            .filter(|r| !r.protected)
+            .map(|r| {
+                let normal = (r.first_position - r.second_position).normalize();
+                let vn = (r.first_velocity - r.second_velocity).dot(normal);
+                (1.0 - e * e) * vn * vn / 4.0
+            })
+            .sum();
+        rates.push(loss / (n as f64 * stretch));
+        temperatures.push(temperature_and_momentum(&sim).0);
+    }
+    let (rate, se) = batch_mean(&rates, |r| r[0]);
+    let t = temperatures.iter().sum::<f64>() / temperatures.len() as f64;
+    let a2 = sonine_a2_heated(e);
+    let enskog = (1.0 - e * e) * (1.0 + 3.0 * a2 / 16.0) / 3.0
+        * enskog_collision_frequency(phi, t)
+        * 1.5
+        * t;
+    println!(
+        "loss {rate:.5} ± {se:.5} per grain and time, injection {injection:.5}; T = {t:.4}, \
+         Enskog's loss there {enskog:.5} ({:+.1}%); {protected} collisions elastic",
+        100.0 * (enskog / rate - 1.0)
+    );
+    assert!(
+        (rate - injection).abs() <= 3.0 * se,
+        "{rate} ± {se} against {injection}"
+    );
+    assert!(se < 0.01 * injection, "scatter {se}");
+}
+
 /// In the dilute limit, where the Boltzmann equation that van Noije and Ernst solve holds,
 /// a₂ at e = 0.5 agrees with theirs within three standard errors of 30 000 samples of 256
 /// grains at φ = 0.005 (±0.001, 4%; the box, 30σ, is about one mean free path).
