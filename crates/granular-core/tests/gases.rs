@@ -100,8 +100,8 @@ fn report(label: &str, s: &Steady, theory: f64) {
 /// frequency, first Sonine correction of the loss): the preset's F is chosen for T = 1, which
 /// must hold within three standard errors.
 /// At e = 0.9 and φ = 0.0429 the Sonine coefficient agrees with van Noije–Ernst (seed
-/// eq. 5.12) within three standard errors of 1500 samples of 2000 grains (±0.0012; 3000 samples gave
-/// −0.0120 ± 0.0003 against −0.0118).
+/// eq. 5.12) within three standard errors of 1500 samples of 2000 grains (±0.0012; 3000
+/// samples gave −0.0120 ± 0.0003 against −0.0118).
 #[test]
 fn heated_gas_at_e_0_9_balances_at_t_1_with_the_van_noije_ernst_a2() {
     let s = steady_state(2000, 0.0429, 0.9, 1500, 2);
@@ -127,10 +127,11 @@ fn heated_gas_at_e_0_9_balances_at_t_1_with_the_van_noije_ernst_a2() {
 /// The heated gas's own energy budget, where Enskog's estimate of the loss no longer holds
 /// (e = 0.5, φ = 0.0429): in the steady state the collisions dissipate what the kicks inject,
 /// (3/2)·F per unit mass and time. The loss is summed over every recorded collision, (1 − e²)
-/// m v_n²/4 for unit masses (nothing for the few the TC model makes elastic), over ten stretches of 40 collision
-/// times, each much longer than the energy's relaxation (about four); the balance must hold
-/// within three standard errors of their scatter. Enskog's loss at the measured T and van
-/// Noije–Ernst's a₂ is printed beside it: it overestimates, so the gas settles warmer than 1.
+/// m v_n²/4 for unit masses (nothing for the few the TC model makes elastic), over ten
+/// stretches of 40 collision times, each much longer than the energy's relaxation (about
+/// four); the balance must hold within three standard errors of their scatter. Enskog's loss
+/// at the measured T and van Noije–Ernst's a₂ is printed beside it: it overestimates, so the
+/// gas settles warmer than 1.
 #[test]
 fn heated_gas_dissipates_in_collisions_what_the_kicks_inject() {
     let (n, phi, e) = (2000, 0.0429, 0.5);
