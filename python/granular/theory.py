@@ -48,7 +48,12 @@ def _packing_fraction(phi: Any) -> None:
 def sonine_a2_heated(restitution: Any) -> Any:
     """Sonine coefficient a₂ of white-noise-heated inelastic hard spheres (van Noije and
     Ernst; the seed's eq. 5.12): the velocity distribution's first departure from a Gaussian,
-    ⟨|v|⁴⟩/⟨|v|²⟩² = (5/3)(1 + a₂) in three dimensions. ``restitution`` e ∈ [0, 1]."""
+    ⟨|v|⁴⟩/⟨|v|²⟩² = (5/3)(1 + a₂) in three dimensions. ``restitution`` e ∈ [0, 1].
+
+    It describes a dilute, homogeneous gas, to first order in Sonine polynomials. Simulated
+    dilute gases (φ = 0.005) give a₂ = 0.0261 at e = 0.5 and −0.0127 at e = 0.9, against
+    0.0256 and −0.0118; denser ones lie above it, as in the seed's fig. 5.7: at e = 0.5,
+    a₂ ≈ 0.029 at φ = 0.0429 and 0.039 at 0.214."""
     _restitution(restitution)
     return _elementwise(_granular.sonine_a2_heated, restitution)
 

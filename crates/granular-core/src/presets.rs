@@ -78,7 +78,9 @@ pub fn free_cooling(n: usize, packing_fraction: f64, restitution: f64, seed: u64
 }
 
 /// van Noije–Ernst Sonine coefficient a₂ of white-noise-heated inelastic hard spheres in d = 3
-/// (seed eq. 5.12).
+/// (seed eq. 5.12), for a dilute homogeneous gas to first order in Sonine polynomials.
+/// Simulated gases at φ = 0.005 give 0.0261 at e = 0.5 and −0.0127 at e = 0.9 (against 0.0256
+/// and −0.0118); denser ones lie above it (at e = 0.5, about 0.029 at φ = 0.0429).
 pub fn sonine_a2_heated(restitution: f64) -> f64 {
     let (e, d) = (restitution, 3.0);
     16.0 * (1.0 - e) * (1.0 - 2.0 * e * e)
