@@ -14,6 +14,7 @@ import re
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -241,23 +242,32 @@ def test_ctrl_c_interrupts_a_sampled_run_and_leaves_the_simulation_usable(ctrl_c
 
 
 def test_the_engine_runs_between_samples_without_the_gil():
+    # Between two samples only the engine runs: a Python thread, which needs the GIL, can run in
+    # the middle half of that stretch only if the engine let the GIL go. (Around each sample
+    # the callable's own bytecode lets the thread in whatever the engine does, so the ends of
+    # each stretch prove nothing.) Each stretch is about 10⁵ collisions.
     sim = gr.Simulation(gr.Scene.elastic_gas(n=4000, packing_fraction=0.3, seed=1))
-    count, running, seen = 0, True, []
+    stamps, sampled, running = [], [], True
 
     def spin():
-        nonlocal count
+        k = 0
         while running:
-            count += 1
+            k += 1
+            if k % 1000 == 0:
+                stamps.append(time.perf_counter())
 
     thread = threading.Thread(target=spin)
     thread.start()
     try:
-        sim.sample([obs.SlabFields(dz=1.0, z_max=30.0), lambda snap: seen.append(count)], time=5.0, interval=0.5)
+        sim.sample([obs.SlabFields(dz=1.0, z_max=30.0), lambda snap: sampled.append(time.perf_counter())],
+                   time=20.0, interval=5.0)
     finally:
         running = False
         thread.join()
-    # another Python thread ran while the engine went from one sample to the next
-    assert sum(b > a for a, b in zip(seen, seen[1:])) >= 7, seen
+    stamps = np.array(stamps)
+    inside = [int(np.sum((stamps > a + (b - a) / 4) & (stamps < b - (b - a) / 4)))
+              for a, b in zip(sampled, sampled[1:])]
+    assert len(inside) == 3 and sum(n > 0 for n in inside) >= 2, inside
 
 
 # ------------------------------------------------------------------------ collision record

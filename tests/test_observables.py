@@ -89,6 +89,18 @@ def test_hand_placed_grains_give_exact_slab_means_and_temperatures():
     assert slabs.phase.tolist() == [0.25, 0.75] and slabs.phase_edges.tolist() == [0.0, 0.5, 1.0]
 
 
+def test_the_rotational_temperature_averages_over_the_grains_that_spin():
+    # A frame of smooth grains (no angular velocities) then one in which the unit grain spins at
+    # ω_z = 3 with I = (2/5)·1·1²/4 = 0.1: T_rot = 0.1·9/3 = 0.3 over the one grain that
+    # carries ω; the smooth frame's grain has no rotational temperature to average in.
+    slabs = obs.SlabFields(dz=2.0, z_max=2.0, height="absolute")
+    slabs.add(snapshot([[1, 1, 1]], [[0, 0, 0]], (4.0, 4.0, 4.0)), periodic=(True, True, False))
+    slabs.add(snapshot([[1, 1, 1]], [[0, 0, 0]], (4.0, 4.0, 4.0), angular=np.array([[0, 0, 3.0]])),
+              periodic=(True, True, False))
+    assert slabs.number.ravel().tolist() == [1.0]
+    assert slabs.temperature_rotational.ravel() == pytest.approx([0.3], abs=1e-15)
+
+
 def test_a_simulation_its_snapshot_and_its_dict_give_the_same_fields(layer):
     def fields(source, **kwargs):
         slabs = obs.SlabFields(dz=0.5, z_max=30.0)
@@ -122,6 +134,19 @@ def test_hand_placed_grains_give_the_exact_grid_fields():
     assert grid.momentum[0, 0].tolist() == [1.0, 2.0, 3.0]
     assert grid.momentum[1, 1].tolist() == [-1.0, -1.0, -1.0]
     assert grid.x.tolist() == [2.5, 7.5] and grid.y_edges.tolist() == [0.0, 5.0, 10.0]
+
+
+def test_grid_cells_cut_each_side_of_an_oblong_box_and_wrap_periodic_positions():
+    # A 4σ × 2σ box cut into 1 × 2 cells: y = 0.5 and 1.5 lie in rows 0 and 1 (cut by the y side).
+    grid = obs.HorizontalFields(1, 2, quantile=0.0, height="absolute")
+    grid.add(snapshot([[1, 0.5, 1], [1, 1.5, 1]], np.zeros((2, 3)), (4.0, 2.0, 5.0)),
+             periodic=(True, True, False))
+    assert grid.number.ravel().tolist() == [1.0, 1.0]
+    # A grain stored one box length out on a periodic axis (x = 4.5 in a box of 4) is the
+    # grain at x = 0.5: translating by a period changes nothing.
+    grid = obs.HorizontalFields(2, 1, quantile=0.0, height="absolute")
+    grid.add(snapshot([[4.5, 0.5, 1]], np.zeros((1, 3)), (4.0, 1.0, 5.0)), periodic=(True, True, False))
+    assert grid.number.ravel().tolist() == [1.0, 0.0]
 
 
 # ------------------------------------------------------------------------------ velocity histograms
@@ -168,6 +193,86 @@ def test_a_fixed_reference_scales_by_the_temperature_given():
     # w = (v_z − 1)/2 = 0, −1, 1: bins [−2, 0) and [0, 2).
     assert h.counts.tolist() == [1, 2] and h.below == 0 and h.above == 0
     assert h.moments()["variance"] == pytest.approx(2 / 3)
+
+
+def test_the_density_counts_the_samples_outside_the_edges():
+    # w = −2, 0.5, 3 against edges [−1, 0, 1, 2]: one sample of three in [0, 1), so the
+    # density there is 1/3 per unit w, as a density over every sample must be.
+    velocities = [[-2.0, 0, 0], [0.5, 0, 0], [3.0, 0, 0]]
+    snap = snapshot([[1, 1, 1], [3, 3, 1], [5, 5, 1]], velocities, (10, 10, 10))
+    h = obs.VelocityHistogram("x", z0=0, z1=2, edges=[-1, 0, 1, 2], velocity=(0, 0, 0), temperature=1.0,
+                              height="absolute")
+    h.add(snap, periodic=(True, True, True))
+    assert h.below == 1 and h.above == 1
+    assert h.density.tolist() == pytest.approx([0.0, 1 / 3, 0.0], abs=1e-15)
+
+
+def test_the_skewness_error_of_an_exponential_sample_is_the_delta_methods():
+    # The central moments of Exp(1) are the subfactorials 1, 0, 1, 2, 9, 44, 265; the delta
+    # method gives n·Var(g₁) = (μ₆ − μ₃² − 6μ₂μ₄ + 9μ₂³)/μ₂³ − 3μ₃(μ₅ − 4μ₂μ₃)/μ₂⁴
+    # + 9μ₃²(μ₄ − μ₂²)/(4μ₂⁵) = 216 − 216 + 72, so the error reported must be √(72/n), not the
+    # Gaussian's √(6/n) (the other tests have μ₃ ≈ 0, where the μ₃ terms vanish).
+    rng = np.random.default_rng(1)
+    n = 100_000
+    w = rng.exponential(size=n)
+    snap = snapshot(rng.uniform(0, 10, size=(n, 3)), np.column_stack([w, np.zeros(n), np.zeros(n)]),
+                    (10.0, 10.0, 10.0))
+    h = obs.VelocityHistogram("x", z0=0, z1=10, velocity=(0, 0, 0), temperature=1.0, height="absolute")
+    h.add(snap, periodic=(True, True, True))
+    m = h.moments()
+    assert abs(m["skewness"] - 2.0) < 4 * m["skewness_error"], m
+    assert m["skewness_error"] == pytest.approx(math.sqrt(72 / n), rel=0.1)
+
+
+# ------------------------------------------------------------------------------ collision rates
+
+
+@pytest.fixture(scope="module")
+def record_schema():
+    """The schema of a real collision record, for tables of collisions written by hand."""
+    sim = gr.Simulation(gr.Scene.elastic_gas(n=200, packing_fraction=0.2, seed=1))
+    sim.record_collisions(0.0, 1.0)
+    sim.run(time=1.0)
+    return sim.collision_records()[0].schema
+
+
+def collisions(schema, rows) -> pa.Table:
+    """Collisions of grains 0 and 1, with the columns named in `rows` and zeros elsewhere."""
+    columns = {}
+    for field in schema:
+        values = [dict(first=0, second=1, **row).get(field.name, 0) for row in rows]
+        columns[field.name] = pa.array([bool(v) for v in values] if field.name == "protected" else values,
+                                       type=field.type)
+    return pa.table(columns, schema=schema)
+
+
+def test_collision_rates_count_each_grain_at_its_own_height(record_schema):
+    # One collision of grains at heights 0.5 and 1.4: one participation in each unit slab.
+    rates = obs.CollisionRates(dz=1.0, z_max=2.0, height="absolute")
+    rates.add(collisions(record_schema, [dict(z1=0.5, z2=1.4)]))
+    assert rates.counts.tolist() == [[1, 1]]
+    # Slabs counted from z_min = 1: heights 1.5 and 2.5 fall in [1, 2) and [2, 3).
+    rates = obs.CollisionRates(dz=1.0, z_min=1.0, z_max=3.0, height="absolute")
+    rates.add(collisions(record_schema, [dict(z1=1.5, z2=2.5)]))
+    assert rates.counts.tolist() == [[1, 1]]
+    # Above a plate at 1.0 when they collided, the same heights are 0.5 and 1.5 above it.
+    rates = obs.CollisionRates(dz=1.0, z_max=2.0, height="above_plate")
+    rates.add(collisions(record_schema, [dict(z1=1.5, z2=2.5, plate_height=1.0)]))
+    assert rates.counts.tolist() == [[1, 1]]
+
+
+def test_collision_rates_per_grain_divide_by_their_own_phase_bins_occupancy(record_schema):
+    # Slab [0, 1) holds one grain at phase 0.25 and two at phase 0.75; one collision at phase
+    # 0.75 of two grains in it is two participations by two grains in one cycle: a rate of 1
+    # per grain per cycle at phase 0.75, and 0 at 0.25.
+    slabs = obs.SlabFields(dz=1.0, z_max=1.0, phase_bins=2, height="absolute")
+    box = (4.0, 4.0, 4.0)
+    slabs.add(snapshot([[1, 1, 0.5]], np.zeros((1, 3)), box, phase=0.25), periodic=(True, True, False))
+    slabs.add(snapshot([[1, 1, 0.5], [3, 3, 0.5]], np.zeros((2, 3)), box, phase=0.75),
+              periodic=(True, True, False))
+    rates = obs.CollisionRates(dz=1.0, z_max=1.0, phase_bins=2, height="absolute")
+    rates.add(collisions(record_schema, [dict(z1=0.4, z2=0.6, phase=0.75)]))
+    assert rates.per_grain_per_cycle(slabs, 1.0).ravel().tolist() == pytest.approx([0.0, 1.0], abs=1e-15)
 
 
 # ------------------------------------------------------------------------------ pair correlation
