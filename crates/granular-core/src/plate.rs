@@ -543,6 +543,44 @@ mod tests {
         }
     }
 
+    /// z_p = sin πt alone (A = 0, A₂ = 1, f = 1) has z̈_p(1/2) = −π²; and for modulated drives
+    /// the velocity and acceleration are the height's derivatives, to a central difference's
+    /// error.
+    #[test]
+    fn velocity_and_acceleration_are_the_heights_derivatives() {
+        let alone = Drive {
+            amplitude: 0.0,
+            frequency: 1.0,
+            subharmonic_amplitude: 1.0,
+            phase_shift: 0.0,
+            modulation: None,
+        }
+        .motion();
+        let pi2 = std::f64::consts::PI.powi(2);
+        assert!((alone.acceleration(0.5) + pi2).abs() < 1e-12 * pi2);
+        let mut uniform = uniform_source(5);
+        for _ in 0..200 {
+            let mut d = Drive::from_gamma(0.5 + 8.0 * uniform(), 0.05 + 0.5 * uniform(), 1.0);
+            d.subharmonic_amplitude = 0.3 * uniform() * d.amplitude;
+            d.phase_shift = TAU * uniform();
+            d.modulation = Some(Modulation {
+                depth: 2.0 * uniform(),
+                frequency: d.frequency * (0.02 + 0.3 * uniform()),
+            });
+            let m = d.motion();
+            let t = 5.0 * uniform();
+            let h = 1e-5 * d.period();
+            let dz = (m.height(t + h) - m.height(t - h)) / (2.0 * h);
+            let dv = (m.velocity(t + h) - m.velocity(t - h)) / (2.0 * h);
+            let scale = d.amplitude * d.omega();
+            assert!((m.velocity(t) - dz).abs() < 1e-6 * scale, "{d:?} at {t}");
+            assert!(
+                (m.acceleration(t) - dv).abs() < 1e-6 * scale * d.omega(),
+                "{d:?} at {t}"
+            );
+        }
+    }
+
     #[test]
     fn a_shaking_lid_is_met_first_and_never_inside() {
         let mut uniform = uniform_source(99);
