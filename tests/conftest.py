@@ -20,6 +20,15 @@ def layer_scene():
 
 
 @pytest.fixture
+def late_changes_scene():
+    """A small layer whose frequency changes half way through cycles 232, 239, 246 and 253,
+    past t = 1024, where the clock counts from a moved origin."""
+    f0 = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2).frequency
+    changes = [gr.Change(k, 0.5, frequency=f0 * (1.0 + 0.1 * (k % 3))) for k in (232, 239, 246, 253)]
+    return gr.Scene.vibrated_layer(lx=10, ly=6, depth=2, seed=5).with_schedule(changes)
+
+
+@pytest.fixture
 def ctrl_c():
     """Ctrl-C raising KeyboardInterrupt, as in an interactive session. A shell without job
     control starts background commands with SIGINT ignored, and Python then leaves it so:

@@ -126,20 +126,21 @@ def test_sample_cycles_counts_through_a_scheduled_change_of_frequency(f_star, fr
     assert same_state(sampled, plain)
 
 
-def test_regression_a_strobe_across_a_change_after_the_clock_origin_moved_ends(tmp_path):
+def test_regression_a_strobe_across_a_change_after_the_clock_origin_moved_ends(late_changes_scene, tmp_path):
     # A strobe aimed past a change that the clock stopped a rounding error short of spun there
     # for ever, deaf to Ctrl-C. Run apart, so that a hang fails this test instead of the suite.
+    path = tmp_path / "scene.toml"
+    path.write_text(late_changes_scene.to_toml())
     script = (
+        "import sys\n"
         "import granular as gr\n"
-        "f0 = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2).frequency\n"
-        "changes = [gr.Change(k, 0.5, frequency=f0 * (1.0 + 0.1 * (k % 3))) for k in (232, 239, 246, 253)]\n"
-        "scene = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2, seed=5).with_schedule(changes)\n"
-        "sim = gr.Simulation(scene)\n"
+        "sim = gr.Simulation(gr.Scene.from_toml(open(sys.argv[1]).read()))\n"
         "sim.run(time=1126.0)\n"
         "print(sim.counters['schedule_changes'], sim.sample(lambda snap: None, time=3.0, phases=[0.0]),"
         " sim.counters['schedule_changes'], sim.time)\n"
     )
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    result = subprocess.run([sys.executable, "-c", script, str(path)], capture_output=True, text=True,
+                            timeout=120)
     assert result.returncode == 0, result.stderr
     before, samples, after, time = result.stdout.split()
     assert (int(before), int(samples), int(after), float(time)) == (1, 1, 2, 1129.0)

@@ -84,20 +84,11 @@ def test_run_cycles_counts_through_a_scheduled_change_of_frequency(f_star, frequ
     assert replica.snapshot() == sim.snapshot()
 
 
-def late_changes_scene() -> gr.Scene:
-    """A small layer whose frequency changes half way through cycles 232, 239, 246 and 253,
-    past t = 1024, where the clock counts from a moved origin."""
-    f0 = gr.Scene.vibrated_layer(lx=10, ly=6, depth=2).frequency
-    changes = [gr.Change(k, 0.5, frequency=f0 * (1.0 + 0.1 * (k % 3))) for k in (232, 239, 246, 253)]
-    return gr.Scene.vibrated_layer(lx=10, ly=6, depth=2, seed=5).with_schedule(changes)
-
-
-def test_regression_run_cycles_applies_the_changes_after_the_clock_origin_moved():
+def test_regression_run_cycles_applies_the_changes_after_the_clock_origin_moved(late_changes_scene):
     # A stretch run to a change's time could stop a rounding error short of it, leaving the
     # change unapplied; the next stretch aimed at the same instant and the run ended there,
     # at 239.5 cycles of the 252.99 asked for, without a word.
-    scene = late_changes_scene()
-    sim, replica = gr.Simulation(scene), gr.Simulation(scene)
+    sim, replica = gr.Simulation(late_changes_scene), gr.Simulation(late_changes_scene)
     sim.run(cycles=252.99)
     assert sim.cycles == pytest.approx(252.99, abs=1e-9)
     assert sim.counters["schedule_changes"] == 3
