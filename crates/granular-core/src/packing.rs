@@ -1221,6 +1221,123 @@ mod tests {
         assert_eq!(contact_delay(3.75, -4.5, 3.0, 0.1), None);
     }
 
+    fn packer(n: usize, species: Vec<Species>, packing_fraction: f64, region: Region) -> Packer {
+        let composition = vec![1.0 / species.len() as f64; species.len()];
+        let request = PackingRequest {
+            n,
+            species,
+            composition,
+            packing_fraction,
+            region,
+            seed: 7,
+        };
+        Packer::new(&request, &plan(&request).unwrap()).unwrap()
+    }
+
+    fn grain(diameter: f64) -> Species {
+        Species {
+            diameter,
+            ..Species::unit()
+        }
+    }
+
+    #[test]
+    fn growth_starts_at_its_start_fraction_and_ends_at_the_target() {
+        // The start is 0.2, or half a target below 0.4.
+        for (target, start) in [(0.5, 0.2), (0.3, 0.15)] {
+            let mut p = packer(400, vec![grain(1.0)], target, Region::periodic_cube());
+            assert!((p.packing_fraction() - start).abs() < 1e-12, "{target}");
+            p.run(target).unwrap();
+            assert!((p.packing_fraction() - target).abs() < 1e-12, "{target}");
+        }
+    }
+
+    /// Puts grain i at `position` with `velocity` now, in the cell there.
+    fn put(p: &mut Packer, i: usize, position: DVec3, velocity: DVec3) {
+        p.unlink(i);
+        let g = &mut p.grains[i];
+        (g.position, g.velocity, g.time) = (position, velocity, p.now);
+        let cell = p.grids[g.class as usize].locate(position);
+        p.link(i, cell);
+    }
+
+    #[test]
+    fn a_growing_grain_meets_the_floor_at_its_swelling_radius() {
+        // Radius 0.5 now, swelling at ṡσ/2 = 0.05, at height 0.9 falling at 1: the gap of 0.4
+        // closes at 1.05. The other grains rest on a lattice near the ceiling.
+        let mut p = packer(16, vec![grain(1.0)], 0.05, Region::layer(8.0, 8.0));
+        (p.rate, p.stage_end) = (0.1, p.now + 10.0);
+        p.scale_at_end = 1.0 + p.rate * 10.0;
+        let top = p.size.z - 0.6;
+        for k in 1..16 {
+            let at = DVec3::new(1.0 + 2.0 * (k % 4) as f64, 1.0 + 2.0 * (k / 4) as f64, top);
+            put(&mut p, k, at, DVec3::ZERO);
+        }
+        put(
+            &mut p,
+            0,
+            DVec3::new(1.0, 1.0, 0.9),
+            DVec3::new(0.0, 0.0, -1.0),
+        );
+        p.predict(0);
+        let Event { time, kind } = p.events[0];
+        assert!(
+            matches!(
+                kind,
+                Kind::Wall {
+                    axis: 2,
+                    upper: false
+                }
+            ),
+            "{kind:?}"
+        );
+        assert!(
+            (time - p.now - 0.4 / 1.05).abs() < 1e-14,
+            "{}",
+            time - p.now
+        );
+    }
+
+    #[test]
+    fn a_head_on_collision_of_masses_one_and_eight_conserves_momentum_and_adds_its_virial() {
+        // Diameters 1 and 2 make masses 1 and 8. With the growth stopped, the collision is
+        // elastic: 1 → −7/9 and 0 → 2/9. The virial gains the contact distance s·σ times the
+        // impulse 2·(1·8)/9.
+        let mut p = packer(
+            2,
+            vec![grain(1.0), grain(2.0)],
+            0.01,
+            Region::periodic_cube(),
+        );
+        (p.rate, p.scale_at_end) = (0.0, 0.8);
+        let contact = 0.8 * 1.5;
+        let centre = 0.5 * p.size;
+        for (i, x, v) in [(0, -contact, 1.0), (1, 0.0, 0.0)] {
+            put(
+                &mut p,
+                i,
+                centre + DVec3::new(x, 0.0, 0.0),
+                DVec3::new(v, 0.0, 0.0),
+            );
+        }
+        p.virial = 0.0;
+        p.collide_pair(0, 1);
+        let (v0, v1) = (p.grains[0].velocity, p.grains[1].velocity);
+        assert!(
+            (v0 - DVec3::new(-7.0 / 9.0, 0.0, 0.0)).length() < 1e-15,
+            "{v0}"
+        );
+        assert!(
+            (v1 - DVec3::new(2.0 / 9.0, 0.0, 0.0)).length() < 1e-15,
+            "{v1}"
+        );
+        assert!(
+            (p.virial - contact * 16.0 / 9.0).abs() < 1e-14,
+            "{}",
+            p.virial
+        );
+    }
+
     #[test]
     fn a_collision_leaves_faster_than_the_contact_grows() {
         assert_eq!(outgoing_speed(-1.0, 0.1), 1.2);
