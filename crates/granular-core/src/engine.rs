@@ -1662,8 +1662,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 
     /// The first step towards grain k's neighbours: its flight record, its queue entry (which
-    /// holds its event and counter), and its list's row or else its cell (asked of every grid
-    /// while its level is on its way).
+    /// holds its event and counter), and its list's row and centre (every prediction on lists
+    /// reads the centre: whether the list can hold an image, and when the grain leaves its
+    /// skin) or else its cell (asked of every grid while its level is on its way).
     #[inline]
     fn prefetch_records(&self, k: usize) {
         let sim = &*self.sim;
@@ -1675,7 +1676,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             prefetch(&g.level[k]);
         }
         match &sim.lists {
-            Some(lists) => lists.prefetch_row(k),
+            Some(lists) => {
+                lists.prefetch_row(k);
+                prefetch_element(&lists.centre, k);
+            }
             None => grids.iter().for_each(|grid| grid.prefetch_cell_of(k)),
         }
     }
