@@ -164,13 +164,11 @@ fn heated_gas_dissipates_in_collisions_what_the_kicks_inject() {
         rates.push(loss / (n as f64 * stretch));
         temperatures.push(temperature_and_momentum(&sim).0);
     }
+    // Each stretch is a batch of its own.
     let (rate, se) = batch_mean(&rates, |r| r[0]);
     let t = temperatures.iter().sum::<f64>() / temperatures.len() as f64;
-    let a2 = sonine_a2_heated(e);
-    let enskog = (1.0 - e * e) * (1.0 + 3.0 * a2 / 16.0) / 3.0
-        * enskog_collision_frequency(phi, t)
-        * 1.5
-        * t;
+    // The preset's F balances Enskog's loss at T = 1, which goes as T·ν_E(T) ∝ T^{3/2}.
+    let enskog = injection * t.powf(1.5);
     println!(
         "loss {rate:.5} ± {se:.5} per grain and time, injection {injection:.5}; T = {t:.4}, \
          Enskog's loss there {enskog:.5} ({:+.1}%); {protected} collisions elastic",
