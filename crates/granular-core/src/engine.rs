@@ -73,6 +73,12 @@ const NO_EVENT: Event = Event {
     kind: Kind::Nothing,
 };
 
+/// The partner's counter in the pair events that the pair tests find. The counter is read
+/// once a prediction is over, for the partner that won ([`Simulation::store_event`]), and not
+/// for every partner that led on the way: in a large scene each read waits on memory, and no
+/// counter changes during a prediction.
+const COUNTER_UNREAD: u32 = 0;
+
 /// Values of `PackedKind::partner` that name a kind other than a pair, above every place.
 const CROSS: u32 = u32::MAX - 5;
 const WALL: u32 = u32::MAX - 4;
@@ -1217,10 +1223,18 @@ impl Simulation {
     }
 
     /// Stores `event` as the grain at place k's: its kind among the events, its time in the
-    /// grain's flight record, where the pair tests of its neighbours find it.
+    /// grain's flight record, where the pair tests of its neighbours find it. A pair event is
+    /// stored with its partner's collision counter as it is now, the one its prediction saw.
     #[inline]
     fn store_event(&mut self, k: usize, event: Event) {
-        self.queue.tag_mut(k).kind = event.kind.into();
+        let kind = match event.kind {
+            Kind::Pair { partner, .. } => Kind::Pair {
+                partner,
+                partner_counter: self.counter(partner as usize),
+            },
+            kind => kind,
+        };
+        self.queue.tag_mut(k).kind = kind.into();
         self.grains.flight[k].event_time = event.time;
     }
 
@@ -2530,7 +2544,6 @@ fn entry_if_near(
 #[derive(Clone, Copy)]
 struct Partners<'a, const GRAVITY: bool> {
     flight: &'a [Flight],
-    queue: &'a EventQueue<Tag>,
     radii: Radii<'a>,
     now: f64,
     gravity: f64,
@@ -2579,7 +2592,6 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
     fn with_radii(sim: &'a Simulation, one_size: bool, radius: f64) -> Self {
         Partners {
             flight: &sim.grains.flight,
-            queue: &sim.queue,
             radii: if one_size {
                 Radii::One(radius)
             } else {
@@ -2605,12 +2617,6 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
             v.z -= self.gravity * dt;
         }
         (p, v)
-    }
-
-    /// The collision counter of grain j.
-    #[inline(always)]
-    fn counter(&self, j: usize) -> u32 {
-        self.queue.tag(j).counter
     }
 
     /// A grain (at p with velocity v and radius r, now) against another, j, seen at the
@@ -2652,7 +2658,7 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
                 time: t,
                 kind: Kind::Pair {
                     partner: j as u32,
-                    partner_counter: self.counter(j),
+                    partner_counter: COUNTER_UNREAD,
                 },
             };
         }

@@ -15,7 +15,7 @@ use std::mem::offset_of;
 
 use glam::DVec3;
 
-use super::{Event, Flight, Kind, Partners, Radii};
+use super::{Event, Flight, Kind, Partners, Radii, COUNTER_UNREAD};
 use crate::neighbours::{load_point, split, transpose_points, OWN_IMAGE, PLACE_BITS};
 
 /// Whether this processor runs the four-wide test (checked once and remembered by std).
@@ -226,7 +226,7 @@ unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
                 time: t[k],
                 kind: Kind::Pair {
                     partner: j[k] as u32,
-                    partner_counter: partners.counter(j[k]),
+                    partner_counter: COUNTER_UNREAD,
                 },
             };
         }
@@ -258,16 +258,15 @@ pub(super) unsafe fn all_own_images(entries: &[u32]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::{Tag, NO_EVENT};
+    use crate::engine::NO_EVENT;
     use crate::neighbours::{entry, image_shifts};
-    use crate::queue::EventQueue;
     use crate::rng::Rng;
 
     /// The event the scalar loop picks from `entries`, the event the four-wide tests pick, and
     /// where the processor runs them the event the eight-wide tests pick, at time 0 among
-    /// grains of these flights, counters and radii.
+    /// grains of these flights and radii.
     fn both_ways<const GRAVITY: bool>(
-        (flight, queue, radii): (&[Flight], &EventQueue<Tag>, Radii<'_>),
+        (flight, radii): (&[Flight], Radii<'_>),
         gravity: f64,
         shift: &[DVec3; 32],
         entries: &[u32],
@@ -277,7 +276,6 @@ mod tests {
     ) -> (Event, Event, Option<Event>) {
         let partners = &Partners::<GRAVITY> {
             flight,
-            queue,
             radii,
             now: 0.0,
             gravity,
@@ -370,7 +368,6 @@ mod tests {
                 event_time: f64::INFINITY,
             })
             .collect();
-        let queue = EventQueue::new(n + 1, Tag::default());
         let far: Vec<usize> = (1..=n).filter(|&j| !tied(j)).collect();
         for (first, at) in [(5, 0), (9, 3), (13, 5), (1, 7), (17, 8), (5, 11), (9, 15)] {
             // The tied partner `first` listed after `at` partners that meet later, the other
@@ -380,7 +377,7 @@ mod tests {
             order.extend((1..=n).filter(|&j| tied(j) && j != first));
             order.extend(&far[at..]);
             let entries: Vec<u32> = order.iter().map(|&j| entry(j, OWN_IMAGE)).collect();
-            let grains = (&flight[..], &queue, Radii::One(0.5));
+            let grains = (&flight[..], Radii::One(0.5));
             let grain = (DVec3::ZERO, DVec3::ZERO, 0.5);
             let (scalar, wide, eight) =
                 both_ways::<false>(grains, 0.0, &shift, &entries, false, grain, NO_EVENT);
@@ -437,10 +434,6 @@ mod tests {
                     },
                 })
                 .collect();
-            let mut queue = EventQueue::new(n + 1, Tag::default());
-            for k in 0..=n {
-                queue.tag_mut(k).counter = 7 * k as u32;
-            }
             // Every grain a species of its own size, or all one size.
             let species: Vec<u16> = (0..=n as u16).collect();
             let sizes: Vec<f64> = (0..=n).map(|_| u(0.3, 0.6)).collect();
@@ -464,7 +457,7 @@ mod tests {
                 }
             };
             for gravity in [0.0, 1.0] {
-                let grains = (&flight[..], &queue, radii);
+                let grains = (&flight[..], radii);
                 let grain = (p, v, r);
                 let (scalar, wide, eight) = if gravity == 0.0 {
                     both_ways::<false>(grains, gravity, &shift, &entries, shifted, grain, start)
