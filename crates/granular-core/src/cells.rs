@@ -238,6 +238,22 @@ impl Grid {
         [c % nx, (c / nx) % ny, c / (nx * ny)]
     }
 
+    /// The coordinates of the cell next to the one at `k` across its face on axis `a` (the
+    /// upper one if `upper`), and whether that face is the box's periodic edge, across which a
+    /// grain comes in at the far side.
+    #[inline(always)]
+    pub fn across(&self, mut k: [usize; 3], a: usize, upper: bool) -> ([usize; 3], bool) {
+        let count = self.axes[a].count;
+        let wraps = if upper { k[a] + 1 == count } else { k[a] == 0 };
+        k[a] = match (upper, wraps) {
+            (true, true) => 0,
+            (true, false) => k[a] + 1,
+            (false, true) => count - 1,
+            (false, false) => k[a] - 1,
+        };
+        (k, wraps)
+    }
+
     pub fn cell_at(&self, k: [usize; 3]) -> u32 {
         (k[0] + self.axes[0].count * (k[1] + self.axes[1].count * k[2])) as u32
     }

@@ -1633,19 +1633,19 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             self.prefetch_records(k);
         }
         if let Some(k) = third {
-            self.prefetch_heads(k);
+            self.prefetch_heads(k, true);
             if let Some(j) = partner(k) {
                 self.prefetch_records(j);
             }
         }
         if let Some(k) = second {
-            self.prefetch_firsts(k);
+            self.prefetch_firsts(k, true);
             if let Some(j) = partner(k) {
-                self.prefetch_heads(j);
+                self.prefetch_heads(j, false);
             }
         }
         if let Some(j) = next.and_then(partner) {
-            self.prefetch_firsts(j);
+            self.prefetch_firsts(j, false);
         }
     }
 
@@ -1668,10 +1668,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             self.prefetch_records(place(id));
         }
         for &id in ahead(2) {
-            self.prefetch_heads(place(id));
+            self.prefetch_heads(place(id), false);
         }
         for &id in ahead(1) {
-            self.prefetch_firsts(place(id));
+            self.prefetch_firsts(place(id), false);
         }
     }
 
@@ -1698,10 +1698,11 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         }
     }
 
-    /// The second step, once grain k's records are in: the heads of its 27 cells, or the flight
-    /// records of the grains on its list.
+    /// The second step, once grain k's records are in: the heads of the 27 cells it will be
+    /// predicted over ([`Engine::walked_from`]), or the flight records of the grains on its
+    /// list.
     #[inline]
-    fn prefetch_heads(&self, k: usize) {
+    fn prefetch_heads(&self, k: usize, own_event: bool) {
         let sim = &*self.sim;
         match &sim.lists {
             Some(lists) => {
@@ -1711,20 +1712,36 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
             None => {
                 let grid = &sim.levels.grids[sim.level_at(k)];
-                grid.prefetch_heads_around(grid.coords(grid.cell_of(k)));
+                grid.prefetch_heads_around(self.walked_from(grid, k, own_event));
             }
         }
     }
 
     /// The third step on cells, once the heads are in: the first grain of each of the 27 cells.
     #[inline]
-    fn prefetch_firsts(&self, k: usize) {
+    fn prefetch_firsts(&self, k: usize, own_event: bool) {
         let sim = &*self.sim;
         if sim.lists.is_none() {
             let grid = &sim.levels.grids[sim.level_at(k)];
-            grid.for_each_first_around(grid.coords(grid.cell_of(k)), k, |j| {
+            grid.for_each_first_around(self.walked_from(grid, k, own_event), k, |j| {
                 prefetch_element(&sim.grains.flight, j)
             });
+        }
+    }
+
+    /// The coordinates of the cell whose 27 cells grain k is next predicted over: its own
+    /// cell, or, where its own event (`own_event`) is a cell crossing, the cell it crosses
+    /// into, which brings nine cells the grain's own cell does not have around it. A partner
+    /// is predicted in its own cell, whatever its stored event.
+    #[inline(always)]
+    fn walked_from(&self, grid: &Grid, k: usize, own_event: bool) -> [usize; 3] {
+        let here = grid.coords(grid.cell_of(k));
+        if !own_event {
+            return here;
+        }
+        match self.sim.queue.tag(k).kind.kind() {
+            Kind::Cross { axis, upper } => grid.across(here, axis as usize, upper).0,
+            _ => here,
         }
     }
 
@@ -2226,20 +2243,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         sim.counters.cell_crossings += 1;
         let level = sim.level_at(i);
         let grid = &mut sim.levels.grids[level];
-        let mut k = grid.coords(grid.cell_of(i));
-        let count = grid.axes[a].count;
-        if upper {
-            if k[a] + 1 == count {
-                k[a] = 0;
-                sim.grains.flight[i].position[a] -= sim.size[a];
-            } else {
-                k[a] += 1;
-            }
-        } else if k[a] == 0 {
-            k[a] = count - 1;
-            sim.grains.flight[i].position[a] += sim.size[a];
-        } else {
-            k[a] -= 1;
+        let (k, wraps) = grid.across(grid.coords(grid.cell_of(i)), a, upper);
+        if wraps {
+            let shift = if upper { -sim.size[a] } else { sim.size[a] };
+            sim.grains.flight[i].position[a] += shift;
         }
         let c = grid.cell_at(k);
         grid.move_to(i, c);
@@ -3001,6 +3008,43 @@ mod tests {
         assert_eq!(walk(elastic_gas(large, 0.3, 1)), (false, true));
         assert_eq!(walk(heated_gas(2000, 0.0429, 0.5, 1)), (false, false));
         assert_eq!(walk(heated_gas(40_000, 0.0429, 0.5, 1)), (false, true));
+    }
+
+    /// The prefetch chain asks for the 27 cells around the cell a crossing grain enters, where
+    /// it is predicted next, not around the cell it leaves (which misses the nine cells the
+    /// crossing brings in): over a gas's first 1 000 crossings, some across the box's periodic
+    /// edges, the cell `walked_from` names is the one the grain is in once it has crossed.
+    #[test]
+    fn regression_the_prefetch_chain_follows_a_crossing_grain_into_its_new_cell() {
+        let mut sim = Simulation::new(crate::presets::elastic_gas(2000, 0.3, 1).unwrap()).unwrap();
+        let (mut crossings, mut wrapped) = (0, 0);
+        while crossings < 1000 {
+            let (i, _) = sim.queue.peek().unwrap();
+            let crossing = matches!(sim.queue.tag(i).kind.kind(), Kind::Cross { .. });
+            let (here, walked) = {
+                let engine = Engine::<false, false>::new(&mut sim);
+                let grid = &engine.sim.levels.grids[0];
+                (
+                    grid.coords(grid.cell_of(i)),
+                    engine.walked_from(grid, i, true),
+                )
+            };
+            sim.advance(f64::INFINITY, 1).unwrap();
+            assert!(
+                sim.counters.events < sim.next_sort,
+                "grains were renumbered"
+            );
+            let grid = &sim.levels.grids[0];
+            let there = grid.coords(grid.cell_of(i));
+            if crossing {
+                assert_eq!(walked, there, "grain {i} crossing from {here:?}");
+                crossings += 1;
+                wrapped += here.iter().zip(there).any(|(&a, b)| a.abs_diff(b) > 1) as usize;
+            } else {
+                assert_eq!(walked, here);
+            }
+        }
+        assert!(wrapped > 0, "no crossing went across a periodic edge");
     }
 
     /// Every pair that would touch, if nothing changed, is due to be looked at again by then:
