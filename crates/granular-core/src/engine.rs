@@ -1622,9 +1622,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     /// a step taken an event ahead has that event's time to arrive. The queue's guess of the
     /// coming grains is exact within its current bucket, a guess beyond it.
     #[inline]
-    fn prefetch_upcoming(&self) {
+    fn prefetch_upcoming(&mut self) {
+        let [next, second, third, fourth] = self.sim.queue.upcoming::<4>();
         let sim = &*self.sim;
-        let [next, second, third, fourth] = sim.queue.upcoming::<4>();
         let partner = |k: usize| match sim.queue.tag(k).kind.kind() {
             Kind::Pair { partner, .. } => Some(partner as usize),
             _ => None,

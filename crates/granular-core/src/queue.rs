@@ -4,7 +4,8 @@
 //! buckets of equal width, each an unordered block of the grains whose next event falls in it.
 //! Only the current bucket is kept ordered, in a short array sorted latest first, so that the
 //! earliest event is the last entry; events beyond the last bucket wait in an unordered far
-//! list until the calendar is rebuilt. Re-scheduling a grain is O(1) outside the current
+//! list until the calendar is rebuilt. (For prefetching, the next buckets may join the array
+//! early, before the current one is used up: see [`EventQueue::upcoming`].) Re-scheduling a grain is O(1) outside the current
 //! bucket, where nearly all new events land, instead of O(log N) through a heap that outgrows
 //! the cache. The current bucket holds a handful of events, and what leaves it is nearly
 //! always its earliest, taken off the end: a sorted array does that with no sifting and no
@@ -264,32 +265,44 @@ impl<T: Copy> EventQueue<T> {
     }
 
     /// The grains whose events most likely come next after the earliest, in their order, for
-    /// prefetching: the current bucket's next `K` after its earliest, made up from the next
-    /// bucket's block, in its order, where the current bucket has fewer (there a grain may be
-    /// named that has since moved on).
+    /// prefetching: the current bucket's next `K` after its earliest. So that there are `K`,
+    /// the next buckets are opened early while the current one holds no more than `K`
+    /// entries: every grain of the array still comes before every grain of a block, so the
+    /// queue pops in the same order, and the guess is exact but for events entered later.
+    /// The records of the next bucket's grains, which its opening reads, are asked for while
+    /// the array holds up to two entries more.
     #[inline]
-    pub fn upcoming<const K: usize>(&self) -> [Option<usize>; K] {
+    pub fn upcoming<const K: usize>(&mut self) -> [Option<usize>; K] {
+        while self.near.len() <= K && self.current + 1 < self.horizon {
+            self.current += 1;
+            self.open_current();
+        }
+        if self.near.len() <= K + 2 && self.current + 1 < self.horizon {
+            self.for_each_named(self.index(self.current + 1), |g| {
+                crate::memory::prefetch(&self.slots[g as usize])
+            });
+        }
         let mut grains = [None; K];
-        let ahead = self
-            .near
-            .iter()
-            .rev()
-            .skip(1)
-            .filter(|e| e.grain != NONE)
-            .take(K);
-        let mut found = 0;
+        let ahead = self.near.iter().rev().skip(1).filter(|e| e.grain != NONE);
         for (slot, e) in grains.iter_mut().zip(ahead) {
             *slot = Some(e.grain as usize);
-            found += 1;
-        }
-        if found < K && self.current + 1 < self.horizon {
-            let block = &self.buckets[self.index(self.current + 1)];
-            let named = &block.grains[..block.len as usize];
-            for (slot, &g) in grains[found..].iter_mut().zip(named) {
-                *slot = Some(g as usize);
-            }
         }
         grains
+    }
+
+    /// Calls `f` with each grain that bucket `b`'s blocks name, stale or not.
+    #[inline]
+    fn for_each_named(&self, b: usize, mut f: impl FnMut(u32)) {
+        let mut block = &self.buckets[b];
+        loop {
+            block.grains[..block.len as usize]
+                .iter()
+                .for_each(|&g| f(g));
+            if block.more == NONE {
+                return;
+            }
+            block = &self.spilled[block.more as usize];
+        }
     }
 
     /// Starts loading what re-scheduling grain `i` reads.
@@ -522,11 +535,12 @@ impl<T: Copy> EventQueue<T> {
     }
 
     /// Moves the grains of the bucket that has just become current into the ordered array,
-    /// which is empty, skipping stale entries. A bucket holds a handful of events, but one
-    /// the width cannot split may hold thousands, so a sort in O(k log k) orders them, not
-    /// insertion.
+    /// skipping stale entries, in front of the entries already there (of earlier buckets,
+    /// opened early by [`EventQueue::upcoming`]), which all come before them. A bucket holds
+    /// a handful of events, but one the width cannot split may hold thousands, so a sort in
+    /// O(k log k) orders them, not insertion.
     fn open_current(&mut self) {
-        debug_assert!(self.near.is_empty());
+        let earlier = self.near.len();
         let b = self.index(self.current);
         let mut block = std::mem::replace(&mut self.buckets[b], EMPTY);
         loop {
@@ -544,7 +558,9 @@ impl<T: Copy> EventQueue<T> {
             self.free.push(block.more);
             block = self.spilled[block.more as usize];
         }
-        self.near.sort_unstable_by(latest_first);
+        self.near[earlier..].sort_unstable_by(latest_first);
+        let opened = self.near.len() - earlier;
+        self.near.rotate_right(opened);
     }
 
     /// Lays the calendar out afresh: a bucket width giving a few events per bucket near the
@@ -663,6 +679,17 @@ mod tests {
     /// at the same instant (ties), far ahead, or relabel and shift every time.
     #[test]
     fn pops_exactly_as_an_ordered_set_does() {
+        pop_against_an_ordered_set(false);
+    }
+
+    /// The same with the coming events guessed before every pop, as a prefetching engine
+    /// does, which opens buckets early.
+    #[test]
+    fn pops_exactly_as_an_ordered_set_does_while_guessing_ahead() {
+        pop_against_an_ordered_set(true);
+    }
+
+    fn pop_against_an_ordered_set(guessing: bool) {
         let n = 500;
         let mut rng = Rng::new(7);
         let mut q = EventQueue::new(n, ());
@@ -695,6 +722,10 @@ mod tests {
         let mut now = 0.0;
         for step in 0..200_000 {
             let (place, t) = q.peek().unwrap();
+            if guessing {
+                let guess = q.upcoming::<4>();
+                assert!(!guess.contains(&Some(place)), "step {step}");
+            }
             let id = place_of.iter().position(|&p| p == place).unwrap();
             match set.first() {
                 Some(&(bits, first)) => {
@@ -876,11 +907,11 @@ mod tests {
         );
     }
 
-    /// The prefetch guesses are always grains of the queue, and whenever the current bucket
-    /// holds K + 1 grains or more, they are the ones that come next, in order, once the
-    /// earliest has gone.
+    /// The guess of the coming events names the next `K` after the earliest, in time order,
+    /// as every pending time says (buckets are opened early for it), up to the end of the
+    /// calendar, and the queue then pops them in that order.
     #[test]
-    fn the_upcoming_grains_are_the_next_earliest_within_the_current_bucket() {
+    fn the_upcoming_grains_are_the_next_earliest() {
         const K: usize = 4;
         let n = 2000;
         let mut rng = Rng::new(11);
@@ -888,37 +919,27 @@ mod tests {
         for i in 0..n {
             q.schedule(i, 10.0 * rng.uniform());
         }
-        let (mut checked, mut guessed) = (0, 0);
+        let mut full = 0;
         for _ in 0..n - K - 1 {
             let (i, _) = q.peek().unwrap();
             let guess = q.upcoming::<K>();
-            let mut order: Vec<(f64, usize)> = q
-                .near
-                .iter()
-                .filter(|e| e.grain != NONE)
-                .map(|e| (e.time, e.grain as usize))
+            let mut order: Vec<(f64, usize)> = (0..n)
+                .map(|g| (q.time(g), g))
+                .filter(|(t, _)| t.is_finite())
                 .collect();
-            let in_bucket = order.len() > K;
             order.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            for k in guess.iter().flatten() {
-                assert!(*k < n && *k != i);
-                guessed += 1;
-            }
-            if in_bucket {
-                let expected: Vec<Option<usize>> =
-                    order[1..=K].iter().map(|&(_, g)| Some(g)).collect();
-                assert_eq!(guess.to_vec(), expected);
-                // And they are what the queue gives once the earliest has gone.
-                q.schedule(i, f64::INFINITY);
+            assert_eq!(order[0].1, i);
+            let named = guess.iter().take_while(|g| g.is_some()).count();
+            assert!(guess[named..].iter().all(Option::is_none));
+            let expected: Vec<Option<usize>> =
+                order[1..=named].iter().map(|&(_, g)| Some(g)).collect();
+            assert_eq!(guess[..named].to_vec(), expected);
+            full += (named == K) as usize;
+            q.schedule(i, f64::INFINITY);
+            if named > 0 {
                 assert_eq!(q.peek().map(|(g, _)| g), guess[0]);
-                checked += 1;
-            } else {
-                q.schedule(i, f64::INFINITY);
             }
         }
-        assert!(
-            checked > n / 4 && guessed > K * checked,
-            "{checked} of {guessed}"
-        );
+        assert!(full > 9 * (n - K - 1) / 10, "{full} full guesses");
     }
 }
