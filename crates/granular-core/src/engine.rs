@@ -1620,7 +1620,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     /// next four: in a large scene a grain's neighbours, and its partner's, are a chain of
     /// waits on memory (its records and cell, the cells' heads or its list, their grains), and
     /// a step taken an event ahead has that event's time to arrive. The queue's guess of the
-    /// coming grains is exact within its current bucket, a guess beyond it.
+    /// coming grains ([`EventQueue::upcoming`], which opens buckets early for it) misses only
+    /// events predicted in between.
     #[inline]
     fn prefetch_upcoming(&mut self) {
         let [next, second, third, fourth] = self.sim.queue.upcoming::<4>();
