@@ -23,6 +23,9 @@
 //! an entry that disagrees has gone stale and is skipped when its bucket opens. A grain leaves
 //! a bucket early when a prediction finds it a contact before its own event: in B1, 21–31% of
 //! the entries a bucket opens with are stale, and skipping them costs less than unlinking did.
+//! In a large scene that one line comes from memory, so re-scheduling only asks for it and
+//! records where the grain now is; the block is written at the next re-scheduling, or before
+//! any bucket opens, which is the first time a block is read.
 
 use serde::{Deserialize, Serialize};
 
@@ -147,6 +150,11 @@ pub struct EventQueue<T: Copy> {
     horizon: i64,
     /// Size of the current bucket that triggers a rebuild.
     near_limit: usize,
+    /// A grain re-scheduled into a bucket whose block does not name it yet, and the bucket
+    /// (or NONE): re-scheduling only starts loading the block, a line as good as random, and
+    /// the grain is filed in it at the next re-scheduling or before any bucket is opened, so
+    /// that the work between (in the engine, the next prediction or event) overlaps the wait.
+    unfiled: (u32, u32),
 }
 
 /// What a queue is, stored: the event time, id and tag of each grain. The calendar is rebuilt
@@ -225,6 +233,7 @@ impl<T: Copy> EventQueue<T> {
             current: 0,
             horizon: 0,
             near_limit: NEAR_LIMIT,
+            unfiled: (NONE, NONE),
         };
         q.rebuild();
         q
@@ -374,7 +383,15 @@ impl<T: Copy> EventQueue<T> {
         if slot.at == NEAR {
             self.take_from_near(i, old);
         }
-        self.attach(i, to);
+        match to {
+            Holder::Bucket(b) if self.slots[i].at != b as u32 => {
+                self.slots[i].at = b as u32;
+                self.file_unfiled();
+                crate::memory::prefetch(&self.buckets[b]);
+                self.unfiled = (i as u32, b as u32);
+            }
+            to => self.attach(i, to),
+        }
         if self.near.len() > self.near_limit {
             self.rebuild();
         }
@@ -499,12 +516,7 @@ impl<T: Copy> EventQueue<T> {
             Holder::Bucket(b) => {
                 if self.slots[i].at != b as u32 {
                     self.slots[i].at = b as u32;
-                    if self.buckets[b].len as usize == BLOCK_GRAINS {
-                        self.spill(b);
-                    }
-                    let block = &mut self.buckets[b];
-                    block.grains[block.len as usize] = i as u32;
-                    block.len += 1;
+                    self.file(i as u32, b);
                 }
             }
             Holder::Far => {
@@ -513,6 +525,27 @@ impl<T: Copy> EventQueue<T> {
                     self.far.push(i as u32);
                 }
             }
+        }
+    }
+
+    /// Names grain `g` in bucket `b`'s block.
+    #[inline]
+    fn file(&mut self, g: u32, b: usize) {
+        if self.buckets[b].len as usize == BLOCK_GRAINS {
+            self.spill(b);
+        }
+        let block = &mut self.buckets[b];
+        block.grains[block.len as usize] = g;
+        block.len += 1;
+    }
+
+    /// Files the grain left unfiled by the last re-scheduling, if any.
+    #[inline]
+    fn file_unfiled(&mut self) {
+        let (g, b) = self.unfiled;
+        if g != NONE {
+            self.unfiled = (NONE, NONE);
+            self.file(g, b as usize);
         }
     }
 
@@ -540,6 +573,7 @@ impl<T: Copy> EventQueue<T> {
     /// a handful of events, but one the width cannot split may hold thousands, so a sort in
     /// O(k log k) orders them, not insertion.
     fn open_current(&mut self) {
+        self.file_unfiled();
         let earlier = self.near.len();
         let b = self.index(self.current);
         let mut block = std::mem::replace(&mut self.buckets[b], EMPTY);
@@ -579,6 +613,8 @@ impl<T: Copy> EventQueue<T> {
             .map(|s| s.time)
             .filter(|t| t.is_finite())
             .collect();
+        // Every grain is filed afresh below.
+        self.unfiled = (NONE, NONE);
         self.buckets.fill(EMPTY);
         self.spilled.clear();
         self.free.clear();
