@@ -76,7 +76,8 @@ const NO_EVENT: Event = Event {
 /// The partner's counter in the pair events that the pair tests find. The counter is read
 /// once a prediction is over, for the partner that won ([`Simulation::store_event`]), and not
 /// for every partner that led on the way: in a large scene each read waits on memory, and no
-/// counter changes during a prediction.
+/// counter changes during a prediction. A prefetching run reads it later still, when the next
+/// event begins ([`Simulation::read_partner_counters`]).
 const COUNTER_UNREAD: u32 = 0;
 
 /// Values of `PackedKind::partner` that name a kind other than a pair, above every place.
@@ -539,6 +540,16 @@ pub struct Simulation {
     rough: bool,
     /// The plate solver's touching gap (`numerics.root_tolerance`).
     root_tolerance: f64,
+    /// Whether a pair event stored during a run leaves its partner's collision counter to be
+    /// read when the next event begins ([`Simulation::read_partner_counters`]): in a large
+    /// scene that read, of a line no step could ask for ahead, waits on memory, and the rest
+    /// of the event gives the line, asked for when the event is stored, time to arrive.
+    #[serde(skip)]
+    defer_counters: bool,
+    /// The places of grains stored with such an event, and of their partners; empty outside
+    /// a run.
+    #[serde(skip)]
+    unread_counters: Vec<(u32, u32)>,
 }
 
 impl Simulation {
@@ -671,6 +682,8 @@ impl Simulation {
             rest_speed: 0.0,
             rough,
             root_tolerance: scene.numerics.root_tolerance,
+            defer_counters: false,
+            unread_counters: Vec::new(),
             scene,
         };
         if sim.protects() {
@@ -794,6 +807,8 @@ impl Simulation {
     /// so the trajectory does not change. Grains in one cell keep their order, as a stable sort
     /// by (level, cell) would give; counting the grains of each cell does it in O(N + cells).
     fn sort_in_memory(&mut self) {
+        // The counters still to read are named by place.
+        self.read_partner_counters();
         self.next_sort = self.counters.events.saturating_add(self.sort_every);
         let n = self.n();
         let grids = &self.levels.grids;
@@ -1208,6 +1223,7 @@ impl Simulation {
     /// partners with it are stale.
     #[inline]
     fn changed_velocity(&mut self, k: usize) {
+        self.read_partner_counters();
         let counter = &mut self.queue.tag_mut(k).counter;
         *counter = counter.wrapping_add(1);
     }
@@ -1228,6 +1244,14 @@ impl Simulation {
     #[inline]
     fn store_event(&mut self, k: usize, event: Event) {
         let kind = match event.kind {
+            Kind::Pair { partner, .. } if self.defer_counters => {
+                self.queue.prefetch(partner as usize);
+                self.unread_counters.push((k as u32, partner));
+                Kind::Pair {
+                    partner,
+                    partner_counter: COUNTER_UNREAD,
+                }
+            }
             Kind::Pair { partner, .. } => Kind::Pair {
                 partner,
                 partner_counter: self.counter(partner as usize),
@@ -1236,6 +1260,29 @@ impl Simulation {
         };
         self.queue.tag_mut(k).kind = kind.into();
         self.grains.flight[k].event_time = event.time;
+    }
+
+    /// Gives each pair event stored since the last call its partner's collision counter, as
+    /// it is now and was when the event was stored: no counter changes before this is called
+    /// ([`Simulation::changed_velocity`] calls it first), nor is any stored counter read.
+    #[inline]
+    fn read_partner_counters(&mut self) {
+        for n in 0..self.unread_counters.len() {
+            let (k, j) = self.unread_counters[n];
+            let counter = self.counter(j as usize);
+            let tag = self.queue.tag_mut(k as usize);
+            // A grain predicted again since keeps only its latest event.
+            if let Kind::Pair { partner, .. } = tag.kind.kind() {
+                if partner == j {
+                    tag.kind = Kind::Pair {
+                        partner,
+                        partner_counter: counter,
+                    }
+                    .into();
+                }
+            }
+        }
+        self.unread_counters.clear();
     }
 
     /// Species of the grain stored at place k; in a scene of one species the array is not
@@ -1503,12 +1550,24 @@ impl Dyn<'_> {
 
 impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     fn predict_all(&mut self) {
+        // Every grain at once reads most lines anyway: nothing to gain by deferring.
+        let defer = std::mem::replace(&mut self.sim.defer_counters, false);
+        self.sim.read_partner_counters();
         for id in 0..self.sim.n() {
             self.predict(self.sim.place_of[id] as usize);
         }
+        self.sim.defer_counters = defer;
     }
 
     fn run(&mut self, until: f64, max_events: u64) -> Result<Progress> {
+        self.sim.defer_counters = self.sim.prefetches();
+        let progress = self.run_events(until, max_events);
+        self.sim.read_partner_counters();
+        self.sim.defer_counters = false;
+        progress
+    }
+
+    fn run_events(&mut self, until: f64, max_events: u64) -> Result<Progress> {
         let mut until_local = self.sim.local_until(until);
         let mut done = 0u64;
         let stall_limit = 1000 * self.sim.n() as u64 + 100_000;
@@ -1573,6 +1632,9 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             if prefetching {
                 self.prefetch_upcoming();
             }
+            // After the prefetches, which give the lines more time to arrive; before the event
+            // reads a stored counter.
+            self.sim.read_partner_counters();
             // On lists the grain's row (and a partner's, below) is read by whatever the event
             // turns out to be, a prediction or a rebuild, after the event's own loads: starting
             // it now overlaps the waits (+4% at N = 10 976, where nothing else is prefetched).
@@ -3046,6 +3108,64 @@ mod tests {
             }
         }
         assert!(wrapped > 0, "no crossing went across a periodic edge");
+    }
+
+    /// A prefetching run stores a pair event with its partner's counter still to read, and
+    /// reads it before anything can change it: the event carries the counter its prediction
+    /// saw, a grain predicted again keeps only its latest event, and a run leaves nothing
+    /// unread behind it.
+    #[test]
+    fn a_pair_event_stored_with_its_counter_unread_gets_the_counter_of_its_prediction() {
+        let mut sim = Simulation::new(crate::presets::elastic_gas(200, 0.3, 1).unwrap()).unwrap();
+        let pair = |partner: usize| Event {
+            time: 1.0,
+            kind: Kind::Pair {
+                partner: partner as u32,
+                partner_counter: COUNTER_UNREAD,
+            },
+        };
+        let stored_counter = |sim: &Simulation, k: usize| match sim.event(k).kind {
+            Kind::Pair {
+                partner_counter, ..
+            } => partner_counter,
+            kind => panic!("grain {k} holds {kind:?}"),
+        };
+        for j in [1, 2, 3] {
+            for _ in 0..j {
+                sim.changed_velocity(j);
+            }
+        }
+        sim.defer_counters = true;
+        sim.store_event(0, pair(1));
+        sim.store_event(4, pair(2));
+        sim.store_event(5, pair(3));
+        // Grain 5 is predicted again, with no partner.
+        sim.store_event(
+            5,
+            Event {
+                time: 1.0,
+                kind: Kind::Cross {
+                    axis: 0,
+                    upper: true,
+                },
+            },
+        );
+        // A collision of grain 1 comes after the predictions: they saw its counter before it.
+        sim.changed_velocity(1);
+        assert!(sim.unread_counters.is_empty());
+        assert_eq!(stored_counter(&sim, 0), 1);
+        assert_eq!(stored_counter(&sim, 4), 2);
+        assert!(matches!(sim.event(5).kind, Kind::Cross { .. }));
+        sim.defer_counters = false;
+
+        let mut large =
+            Simulation::new(crate::presets::elastic_gas(20_000, 0.45, 2).unwrap()).unwrap();
+        assert!(
+            large.prefetches(),
+            "the large gas must take the prefetching path"
+        );
+        large.advance(f64::INFINITY, 5000).unwrap();
+        assert!(large.unread_counters.is_empty() && !large.defer_counters);
     }
 
     /// Every pair that would touch, if nothing changed, is due to be looked at again by then:

@@ -71,9 +71,11 @@ fn dense_gas_on_neighbour_lists_trajectory_is_unchanged() {
 /// 40 000 grains hold more state than a core's own cache. The elastic gas files its cells'
 /// grains in rows of slots, whose walk is not prefetched; the dilute heated gas keeps linked
 /// cells, and the engine prefetches the next events' neighbourhoods and the coming kicks'; so
-/// it does for 10⁵ grains of the elastic gas, whose state outgrows slotting. The fingerprints
-/// of the gases of 40 000 were taken before prefetching existed, that of 10⁵ before the
-/// slotted walk.
+/// it does for 10⁵ grains of the elastic gas, whose state outgrows slotting, and for 20 000
+/// grains of the dense gases on neighbour lists. A prefetching run also reads a stored pair
+/// event's partner counter an event late (`Simulation::read_partner_counters`). The
+/// fingerprints of the gases of 40 000 were taken before prefetching existed, that of 10⁵
+/// before the slotted walk, those of the dense gases before counters were read late.
 #[test]
 fn gases_larger_than_a_core_cache_keep_their_trajectories() {
     let hash = fingerprint(elastic_gas(40_000, 0.3, 2).unwrap(), 200_000);
@@ -82,6 +84,10 @@ fn gases_larger_than_a_core_cache_keep_their_trajectories() {
     assert_eq!(hash, LARGE_HEATED_GAS, "got {hash:#x}");
     let hash = fingerprint(elastic_gas(100_000, 0.3, 2).unwrap(), 200_000);
     assert_eq!(hash, LARGER_GAS, "got {hash:#x}");
+    let hash = fingerprint(elastic_gas(20_000, 0.45, 2).unwrap(), 200_000);
+    assert_eq!(hash, LARGE_DENSE_GAS, "got {hash:#x}");
+    let hash = fingerprint(heated_gas(20_000, 0.4, 0.5, 2).unwrap(), 200_000);
+    assert_eq!(hash, LARGE_DENSE_HEATED_GAS, "got {hash:#x}");
 }
 
 /// Sorting grains in memory by cell changes where their state is stored, never the run: with
@@ -164,4 +170,6 @@ const DENSE_GAS: u64 = 0x6b2ef5b87ca6abc7;
 const LARGE_GAS: u64 = 0x82e6a6961e75461c;
 const LARGE_HEATED_GAS: u64 = 0x7029edf95d544d15;
 const LARGER_GAS: u64 = 0x5491d3c5e0697f84;
+const LARGE_DENSE_GAS: u64 = 0x5e65cf893537b091;
+const LARGE_DENSE_HEATED_GAS: u64 = 0x6a872eaa0dd14046;
 const MIXTURE: u64 = 0xa3b183fb73ab1725;
