@@ -758,6 +758,13 @@ impl Grid {
             .all(|(axis, k)| !axis.periodic || (k > 0 && k + 1 < axis.count))
     }
 
+    /// Starts loading grain `i`'s links in its cell, which moving it to another cell rewrites.
+    #[inline]
+    pub fn prefetch_links_of(&self, i: usize) {
+        crate::memory::prefetch_element(&self.prev, i);
+        crate::memory::prefetch_element(&self.next, i);
+    }
+
     /// Starts loading which cell grain `i` is in.
     #[inline]
     pub fn prefetch_cell_of(&self, i: usize) {

@@ -1762,8 +1762,8 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 
     /// The second step, once grain k's records are in: the heads of the 27 cells it will be
-    /// predicted over ([`Engine::walked_from`]), or the flight records of the grains on its
-    /// list.
+    /// predicted over ([`Engine::walked_from`]) and, where its own event is a cell crossing,
+    /// its links in its cell's list; or the flight records of the grains on its list.
     #[inline]
     fn prefetch_heads(&self, k: usize, own_event: bool) {
         let sim = &*self.sim;
@@ -1775,6 +1775,10 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
             None => {
                 let grid = &sim.levels.grids[sim.level_at(k)];
+                // A grain about to cross unlinks itself from its cell's list.
+                if own_event && matches!(sim.queue.tag(k).kind.kind(), Kind::Cross { .. }) {
+                    grid.prefetch_links_of(k);
+                }
                 grid.prefetch_heads_around(self.walked_from(grid, k, own_event));
             }
         }
