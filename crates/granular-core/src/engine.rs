@@ -420,11 +420,8 @@ struct Kicks {
 const PREFETCH_FROM_BYTES: f64 = (4 << 20) as f64;
 
 /// State size (with linked cells) below which cells are slotted (see
-/// `Simulation::file_small_crowded_cells_in_slots`): half the last-level cache, or 8 MiB where
-/// the system does not tell its size.
-fn slotted_below_bytes() -> f64 {
-    crate::memory::last_level_cache_bytes().map_or((8 << 20) as f64, |bytes| bytes as f64 / 2.0)
-}
+/// `Simulation::file_small_crowded_cells_in_slots`).
+const SLOTTED_BELOW_BYTES: f64 = (6 << 20) as f64;
 
 /// The order in which grains are kicked: a fresh random permutation each round, so every grain
 /// is kicked exactly once per round and the kicks a grain receives over a round sum to an
@@ -712,20 +709,25 @@ impl Simulation {
     }
 
     /// Files the cells' grains in rows of slots instead of linked lists where the 27 cells
-    /// around a grain hold enough grains for the branch-free gathering and the state fits in
-    /// half the last-level cache ([`slotted_below_bytes`]). There each row of three cells is
+    /// around a grain hold enough grains for the branch-free gathering and the state is under
+    /// 6 MiB ([`SLOTTED_BELOW_BYTES`]). There each row of three cells is
     /// read by a few loads, where the linked cells gather each cell's grains one link at a
     /// time, and gathers are slow on some processors. On an AMD EPYC of the Zen 2 generation
     /// (16 MiB of L3, shared with other work), B1 at φ = 0.30 ran 32% faster at N = 10 976 and
     /// 20–30% at 4·10⁴–5·10⁴, B3 25% faster; at 7·10⁴ and 10⁵ grains the two ran alike, and at
     /// 3·10⁵ the slots were slower, their state being larger: the rows' room costs 15–25
-    /// bytes a grain more at φ = 0.30, more in a layer's tall box of empty cells. On a Zen 5
-    /// (32 MiB of L3) the slots ran 40% faster at 10⁵ grains, alike at 2·10⁵, and 25% slower
-    /// at 10⁶. The trajectory is the same either way. A mixture's grids are slotted together,
-    /// each with room for cells of its own width.
+    /// bytes a grain more at φ = 0.30, more in a layer's tall box of empty cells. Unprefetched,
+    /// the slots run only as fast as the last-level cache lets them, which a host's other
+    /// guests share: on a Zen 5 (32 MiB of L3) they ran 40% faster than linked cells at 10⁵
+    /// grains on a quiet host, but with the prefetch chain as it now is and the cache
+    /// contended, linked cells ran 30–57% slower at 3·10⁴ grains (4.2 MB of state), either
+    /// way at 4·10⁴, and 1.2–2.5 times as fast from 5·10⁴ (7 MB) up, where the slots' rate fell
+    /// to a third from run to run and the linked cells' held. The trajectory is the same
+    /// either way. A mixture's grids are slotted together, each with room for cells of its own
+    /// width.
     fn file_small_crowded_cells_in_slots(&mut self) {
         let state = self.bytes_per_grain() * self.n() as f64;
-        if state >= slotted_below_bytes() || !crowded_neighbourhoods(self) {
+        if state >= SLOTTED_BELOW_BYTES || !crowded_neighbourhoods(self) {
             return;
         }
         let packing_fraction = self.scene.packing_fraction();
@@ -3037,8 +3039,8 @@ mod tests {
     }
 
     /// Small crowded scenes walk slotted cells and are not prefetched for; a dilute gas and a
-    /// large one (its state over half the last-level cache) keep linked cells, prefetched for
-    /// once the state outgrows a core's cache.
+    /// large one (its state over 6 MiB) keep linked cells, prefetched for once the state
+    /// outgrows a core's cache.
     /// Which walk a scene takes changes no trajectory: the fingerprints of
     /// `tests/trajectory.rs` were taken on linked cells and hold on both.
     #[test]
@@ -3067,12 +3069,7 @@ mod tests {
         let sim = Simulation::new(mixture.unwrap()).unwrap();
         assert_eq!(sim.levels.grids.len(), 2);
         assert!(sim.levels.grids.iter().all(Grid::slotted) && !sim.prefetches());
-        // A gas with twice the state that slotting takes, by its bytes per grain at 10⁴.
-        let per_grain = Simulation::new(elastic_gas(10_000, 0.3, 1).unwrap())
-            .unwrap()
-            .bytes_per_grain();
-        let large = (2.0 * slotted_below_bytes() / per_grain).max(1e5) as usize;
-        assert_eq!(walk(elastic_gas(large, 0.3, 1)), (false, true));
+        assert_eq!(walk(elastic_gas(60_000, 0.3, 1)), (false, true));
         assert_eq!(walk(heated_gas(2000, 0.0429, 0.5, 1)), (false, false));
         assert_eq!(walk(heated_gas(40_000, 0.0429, 0.5, 1)), (false, true));
     }

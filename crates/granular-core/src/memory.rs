@@ -54,38 +54,6 @@ fn prefetch_address<T>(address: *const T) {
     let _ = address;
 }
 
-/// The size of the processor's last-level cache as the system reports it, read once: on Linux
-/// the largest cache of the highest level that processor 0 lists in sysfs; None elsewhere, or
-/// where it says nothing readable. A virtual machine may report a cache it shares with other
-/// guests, so callers take it as an upper bound.
-pub fn last_level_cache_bytes() -> Option<usize> {
-    static SIZE: std::sync::OnceLock<Option<usize>> = std::sync::OnceLock::new();
-    *SIZE.get_or_init(|| {
-        let caches = std::fs::read_dir("/sys/devices/system/cpu/cpu0/cache").ok()?;
-        let read = |path: std::path::PathBuf| std::fs::read_to_string(path).ok();
-        caches
-            .filter_map(|entry| {
-                let folder = entry.ok()?.path();
-                let level: u32 = read(folder.join("level"))?.trim().parse().ok()?;
-                Some((level, cache_size(&read(folder.join("size"))?)?))
-            })
-            .max()
-            .map(|(_, bytes)| bytes)
-    })
-}
-
-/// A cache size as sysfs writes it: "32768K", "1M", or bytes.
-fn cache_size(text: &str) -> Option<usize> {
-    let text = text.trim();
-    let (digits, unit) = match text.char_indices().last()? {
-        (at, 'K') => (&text[..at], 1 << 10),
-        (at, 'M') => (&text[..at], 1 << 20),
-        (at, 'G') => (&text[..at], 1 << 30),
-        _ => (text, 1),
-    };
-    digits.parse::<usize>().ok()?.checked_mul(unit)
-}
-
 /// The global allocator that puts allocations of 2 MiB or more on transparent huge pages.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct HugePages;
@@ -224,20 +192,6 @@ unsafe impl GlobalAlloc for HugePages {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn cache_sizes_read_as_sysfs_writes_them() {
-        assert_eq!(cache_size("32768K\n"), Some(32 << 20));
-        assert_eq!(cache_size("1M"), Some(1 << 20));
-        assert_eq!(cache_size("2G"), Some(2 << 30));
-        assert_eq!(cache_size("4096"), Some(4096));
-        assert_eq!(cache_size(""), None);
-        assert_eq!(cache_size("K"), None);
-        assert_eq!(cache_size("big"), None);
-        if let Some(bytes) = last_level_cache_bytes() {
-            assert!(bytes >= 1 << 16, "{bytes}");
-        }
-    }
 
     /// Allocations on both sides of the threshold keep their contents through growing,
     /// shrinking and crossing it, and zeroed ones read zero.

@@ -74,8 +74,8 @@ fn root_tolerance_bounds_the_gap_left_at_plate_contacts() {
 
 /// A smooth gas of one species without heating or collapse protection keeps no angular
 /// velocities, previous collision times, kick order or species per grain, and fits 150 bytes
-/// a grain where its cells are linked, as in a gas of 10⁶ grains (a state larger than half of
-/// any last-level cache); a smaller gas files its cells' grains in rows of four slots (16 bytes
+/// a grain where its cells are linked, as in a gas of 10⁶ grains (a state of more than 6 MiB);
+/// a smaller gas files its cells' grains in rows of four slots (16 bytes
 /// a cell, 1.6 cells a grain at φ = 0.3) instead, for speed, and fits 175. Rotation,
 /// protection, heating and a second species each add their own array.
 #[test]
