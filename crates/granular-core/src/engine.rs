@@ -419,6 +419,18 @@ struct Kicks {
 /// State size from which the engine prefetches (see `Simulation::prefetches`).
 const PREFETCH_FROM_BYTES: f64 = (4 << 20) as f64;
 
+/// The coordinates of the cell whose 27 cells grain k is next predicted over: its own cell,
+/// or, where it is about to cross a face (`crossing`, from `Engine::own_crossing`), the cell
+/// it crosses into, which brings nine cells its own cell does not have around it.
+#[inline(always)]
+fn walked_from(grid: &Grid, k: usize, crossing: Option<(usize, bool)>) -> [usize; 3] {
+    let here = grid.coords(grid.cell_of(k));
+    match crossing {
+        Some((axis, upper)) => grid.across(here, axis, upper).0,
+        None => here,
+    }
+}
+
 /// State size (with linked cells) below which cells are slotted (see
 /// `Simulation::file_small_crowded_cells_in_slots`).
 const SLOTTED_BELOW_BYTES: f64 = (6 << 20) as f64;
@@ -1764,7 +1776,7 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
     }
 
     /// The second step, once grain k's records are in: the heads of the 27 cells it will be
-    /// predicted over ([`Engine::walked_from`]) and, where its own event is a cell crossing,
+    /// predicted over ([`walked_from`]) and, where its own event is a cell crossing,
     /// its links in its cell's list; or the flight records of the grains on its list.
     #[inline]
     fn prefetch_heads(&self, k: usize, own_event: bool) {
@@ -1777,11 +1789,12 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
             }
             None => {
                 let grid = &sim.levels.grids[sim.level_at(k)];
+                let crossing = self.own_crossing(k, own_event);
                 // A grain about to cross unlinks itself from its cell's list.
-                if own_event && matches!(sim.queue.tag(k).kind.kind(), Kind::Cross { .. }) {
+                if crossing.is_some() {
                     grid.prefetch_links_of(k);
                 }
-                grid.prefetch_heads_around(self.walked_from(grid, k, own_event));
+                grid.prefetch_heads_around(walked_from(grid, k, crossing));
             }
         }
     }
@@ -1792,25 +1805,22 @@ impl<const GRAVITY: bool, const ROUGH: bool> Engine<'_, GRAVITY, ROUGH> {
         let sim = &*self.sim;
         if sim.lists.is_none() {
             let grid = &sim.levels.grids[sim.level_at(k)];
-            grid.for_each_first_around(self.walked_from(grid, k, own_event), k, |j| {
-                prefetch_element(&sim.grains.flight, j)
-            });
+            let walked = walked_from(grid, k, self.own_crossing(k, own_event));
+            grid.for_each_first_around(walked, k, |j| prefetch_element(&sim.grains.flight, j));
         }
     }
 
-    /// The coordinates of the cell whose 27 cells grain k is next predicted over: its own
-    /// cell, or, where its own event (`own_event`) is a cell crossing, the cell it crosses
-    /// into, which brings nine cells the grain's own cell does not have around it. A partner
-    /// is predicted in its own cell, whatever its stored event.
+    /// The axis and side of the face grain k crosses next, where the event coming is its own
+    /// (`own_event`) and its stored event is a cell crossing: a partner is predicted in its
+    /// own cell, whatever its stored event.
     #[inline(always)]
-    fn walked_from(&self, grid: &Grid, k: usize, own_event: bool) -> [usize; 3] {
-        let here = grid.coords(grid.cell_of(k));
+    fn own_crossing(&self, k: usize, own_event: bool) -> Option<(usize, bool)> {
         if !own_event {
-            return here;
+            return None;
         }
         match self.sim.queue.tag(k).kind.kind() {
-            Kind::Cross { axis, upper } => grid.across(here, axis as usize, upper).0,
-            _ => here,
+            Kind::Cross { axis, upper } => Some((axis as usize, upper)),
+            _ => None,
         }
     }
 
@@ -3090,7 +3100,7 @@ mod tests {
                 let grid = &engine.sim.levels.grids[0];
                 (
                     grid.coords(grid.cell_of(i)),
-                    engine.walked_from(grid, i, true),
+                    walked_from(grid, i, engine.own_crossing(i, true)),
                 )
             };
             sim.advance(f64::INFINITY, 1).unwrap();

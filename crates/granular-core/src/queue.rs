@@ -5,9 +5,9 @@
 //! Only the current bucket is kept ordered, in a short array sorted latest first, so that the
 //! earliest event is the last entry; events beyond the last bucket wait in an unordered far
 //! list until the calendar is rebuilt. (For prefetching, the next buckets may join the array
-//! early, before the current one is used up: see [`EventQueue::upcoming`].) Re-scheduling a grain is O(1) outside the current
-//! bucket, where nearly all new events land, instead of O(log N) through a heap that outgrows
-//! the cache. The current bucket holds a handful of events, and what leaves it is nearly
+//! early, before the current one is used up: see [`EventQueue::upcoming`].) Re-scheduling a
+//! grain is O(1) outside the current bucket, where nearly all new events land, instead of
+//! O(log N) through a heap that outgrows the cache. The current bucket holds a handful of events, and what leaves it is nearly
 //! always its earliest, taken off the end: a sorted array does that with no sifting and no
 //! index of each grain's place in it. Bucket numbers grow with time, so every grain in the
 //! current bucket comes before every grain in a block, and its (time, id) order makes the
@@ -150,9 +150,9 @@ pub struct EventQueue<T: Copy> {
     horizon: i64,
     /// Size of the current bucket that triggers a rebuild.
     near_limit: usize,
-    /// A grain re-scheduled into a bucket whose block does not name it yet, and the bucket
-    /// (or NONE): re-scheduling only starts loading the block, a line as good as random, and
-    /// the grain is filed in it at the next re-scheduling or before any bucket is opened, so
+    /// A grain entered in a bucket whose block does not name it yet, and the bucket (or
+    /// NONE): entering it only starts loading the block, a line as good as random, and the
+    /// grain is written in at the next entry in a bucket or before any bucket is opened, so
     /// that the work between (in the engine, the next prediction or event) overlaps the wait.
     unfiled: (u32, u32),
 }
@@ -383,15 +383,7 @@ impl<T: Copy> EventQueue<T> {
         if slot.at == NEAR {
             self.take_from_near(i, old);
         }
-        match to {
-            Holder::Bucket(b) if self.slots[i].at != b as u32 => {
-                self.slots[i].at = b as u32;
-                self.file_unfiled();
-                crate::memory::prefetch(&self.buckets[b]);
-                self.unfiled = (i as u32, b as u32);
-            }
-            to => self.attach(i, to),
-        }
+        self.attach(i, to);
         if self.near.len() > self.near_limit {
             self.rebuild();
         }
@@ -502,8 +494,9 @@ impl<T: Copy> EventQueue<T> {
         }
     }
 
-    /// Puts grain `i` where its time belongs. A grain already entered in that bucket, or in
-    /// the far list, stays entered there.
+    /// Puts grain `i` where its time belongs (in a bucket, by the next entry in one: see
+    /// `unfiled`). A grain already entered in that bucket, or in the far list, stays entered
+    /// there.
     fn attach(&mut self, i: usize, to: Holder) {
         match to {
             Holder::Near => {
@@ -516,7 +509,9 @@ impl<T: Copy> EventQueue<T> {
             Holder::Bucket(b) => {
                 if self.slots[i].at != b as u32 {
                     self.slots[i].at = b as u32;
-                    self.file(i as u32, b);
+                    self.file_unfiled();
+                    crate::memory::prefetch(&self.buckets[b]);
+                    self.unfiled = (i as u32, b as u32);
                 }
             }
             Holder::Far => {
@@ -528,25 +523,22 @@ impl<T: Copy> EventQueue<T> {
         }
     }
 
-    /// Names grain `g` in bucket `b`'s block.
+    /// Names the grain left unfiled by the last entry in a bucket, if any, in that bucket's
+    /// block.
     #[inline]
-    fn file(&mut self, g: u32, b: usize) {
+    fn file_unfiled(&mut self) {
+        let (g, b) = self.unfiled;
+        if g == NONE {
+            return;
+        }
+        self.unfiled = (NONE, NONE);
+        let b = b as usize;
         if self.buckets[b].len as usize == BLOCK_GRAINS {
             self.spill(b);
         }
         let block = &mut self.buckets[b];
         block.grains[block.len as usize] = g;
         block.len += 1;
-    }
-
-    /// Files the grain left unfiled by the last re-scheduling, if any.
-    #[inline]
-    fn file_unfiled(&mut self) {
-        let (g, b) = self.unfiled;
-        if g != NONE {
-            self.unfiled = (NONE, NONE);
-            self.file(g, b as usize);
-        }
     }
 
     /// Moves the full block of bucket `b` aside, chained from its emptied block.
