@@ -92,7 +92,7 @@ TIERS = {
         contact_times=(1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3),
         crossover_velocities=(0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
         root_tolerances=(1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4),
-        cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0), neighbour_skins=(0.0, 0.05, 0.1, 0.15, 0.25, 0.4, 0.6),
+        cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0), neighbour_skins=(0.0, 0.05, 0.1, 0.15, 0.25, 0.3, 0.4, 0.6),
         overhead_events=1_000_000, overhead_repeats=10, replica_events=2_000_000, replica_rounds=6,
     ),
     "quick": Tier(
@@ -101,7 +101,7 @@ TIERS = {
         contact_times=(1e-6, 1e-5, 1e-4, 1e-3),
         crossover_velocities=(0.1, 0.3, 1.0, 3.0),
         root_tolerances=(1e-12, 1e-9, 1e-6, 1e-4),
-        cell_widths=(1.0, 1.5, 2.0, 2.5), neighbour_skins=(0.0, 0.1, 0.25, 0.4),
+        cell_widths=(1.0, 1.5, 2.0, 2.5), neighbour_skins=(0.0, 0.1, 0.25, 0.3, 0.4),
         overhead_events=1_000_000, overhead_repeats=5, b4_side=40.0, b5_length=100.0,
     ),
     # A check that every part of the report runs; its numbers mean nothing.
@@ -1011,7 +1011,7 @@ def write_report(results: dict, out: Path) -> None:
               f"Neighbour lists instead of cells (`scene.with_numerics(neighbour_skin=…)`), on B1 at N = {REFERENCE_N}: "
               "each grain is tested only against the grains within a diameter and two skins of where its list was "
               "built, and its list is built again when it has moved a skin; wider skins mean longer lists built "
-              "less often. Skin 0 is cells. By default the engine takes 0.25 in a periodic box at φ ≥ 1/3 and cells "
+              "less often. Skin 0 is cells. By default the engine takes 0.3 in a periodic box at φ ≥ 1/3 and cells "
               "below. The trajectory differs from the cells' by round-off only (the same collisions are found); the "
               "energy drift and the largest overlap are shown to confirm it.", "",
               "![neighbour-list skin](knob_neighbour_skin.png)", ""]

@@ -49,7 +49,7 @@ def test_dense_gases_run_on_neighbour_lists_with_the_same_physics():
         assert sum(sim.kinetic_energy()) == pytest.approx(before, rel=1e-10)
         assert sim.largest_overlap()[0] < 1e-9
         runs[skin] = sim
-    assert runs["auto"].neighbour_skin == 0.25 and runs[0.1].neighbour_skin == 0.1
+    assert runs["auto"].neighbour_skin == 0.3 and runs[0.1].neighbour_skin == 0.1
     assert runs[0].neighbour_skin == 0 and runs[0].counters["list_rebuilds"] == 0
     assert runs["auto"].counters["cell_crossings"] == 0 < runs["auto"].counters["list_rebuilds"]
     # A smaller skin is left more often.

@@ -590,7 +590,7 @@ class Scene:
             list centres were within a diameter and two skins when its list was built, and the
             list is built again when the grain has moved a skin. Lists need a box periodic
             along x, y and z, diameters within a factor 2 and sides of at least three list
-            reaches, σ(1 + 2·skin). ``"auto"`` takes 0.25 where lists fit and φ ≥ 1/3 (where
+            reaches, σ(1 + 2·skin). ``"auto"`` takes 0.3 where lists fit and φ ≥ 1/3 (where
             they are faster, by half at φ = 0.45) and cells otherwise;
             :attr:`Simulation.neighbour_skin` says which a run uses. The physics is the same
             either way; the trajectory differs by round-off.

@@ -719,12 +719,14 @@ impl Scene {
     }
 
     /// The skin of the neighbour lists the engine uses, in largest diameters, 0 for cells:
-    /// the one asked for, or else 0.25 where lists fit and the packing fraction is 1/3 or
-    /// more, cells otherwise. Measured on elastic gases of 10 976 grains, lists at that skin
-    /// beat cells from φ ≈ 0.33 on (by half at φ = 0.45) and lose a little below, where
-    /// grains leave their skins after a collision or two.
+    /// the one asked for, or else 0.3 where lists fit and the packing fraction is 1/3 or
+    /// more, cells otherwise. Measured on elastic gases of 10 976 grains, lists beat cells
+    /// from φ ≈ 0.33 on (by half at φ = 0.45) and lose a little below, where grains leave
+    /// their skins after a collision or two. Of the skins, 0.3 ran 3–5% faster than 0.25 at
+    /// φ = 0.35, 0.40 and 0.50 and as fast at 0.45, and 12% faster at 10⁶ grains and
+    /// φ = 0.45, where a rebuild's reads come from memory; 0.35 lost 5% at 10 976 grains.
     pub fn neighbour_skin(&self) -> f64 {
-        const AUTO_SKIN: f64 = 0.25;
+        const AUTO_SKIN: f64 = 0.3;
         self.numerics.neighbour_skin.unwrap_or_else(|| {
             let dense = self.packing_fraction() >= 1.0 / 3.0;
             if dense && self.neighbour_lists_refused(AUTO_SKIN).is_none() {

@@ -75,7 +75,7 @@ fn a_dense_gas_on_lists_conserves_energy_and_momentum_and_never_overlaps() {
 #[test]
 fn the_default_uses_lists_in_dense_periodic_gases_and_cells_elsewhere() {
     let dense = Simulation::new(elastic_gas(500, 0.45, 1).unwrap()).unwrap();
-    assert_eq!(dense.neighbour_skin(), 0.25);
+    assert_eq!(dense.neighbour_skin(), 0.3);
     let fluid = Simulation::new(elastic_gas(500, 0.3, 1).unwrap()).unwrap();
     assert_eq!(fluid.neighbour_skin(), 0.0);
     let dilute = Simulation::new(heated_gas(500, 0.0429, 0.5, 1).unwrap()).unwrap();

@@ -36,6 +36,14 @@ fn fingerprint(scene: Scene, events: u64) -> u64 {
     hash
 }
 
+/// A dense scene on neighbour lists of skin 0.25, the skin its fingerprint was taken at:
+/// the fingerprints guard the engine's arithmetic, which a change of the default skin (now
+/// 0.3, `Scene::neighbour_skin`) leaves alone.
+fn on_lists_of_skin_a_quarter(mut scene: Scene) -> Scene {
+    scene.numerics.neighbour_skin = Some(0.25);
+    scene
+}
+
 #[test]
 fn elastic_gas_trajectory_is_unchanged() {
     let hash = fingerprint(elastic_gas(2000, 0.3, 1).unwrap(), 300_000);
@@ -64,7 +72,10 @@ fn vibrated_layer_trajectory_is_unchanged() {
 /// missed: the engine's `no_pair_touches_before_one_of_its_grains_is_due`).
 #[test]
 fn dense_gas_on_neighbour_lists_trajectory_is_unchanged() {
-    let hash = fingerprint(elastic_gas(2000, 0.45, 1).unwrap(), 300_000);
+    let hash = fingerprint(
+        on_lists_of_skin_a_quarter(elastic_gas(2000, 0.45, 1).unwrap()),
+        300_000,
+    );
     assert_eq!(hash, DENSE_GAS, "got {hash:#x}");
 }
 
@@ -84,9 +95,15 @@ fn gases_larger_than_a_core_cache_keep_their_trajectories() {
     assert_eq!(hash, LARGE_HEATED_GAS, "got {hash:#x}");
     let hash = fingerprint(elastic_gas(100_000, 0.3, 2).unwrap(), 200_000);
     assert_eq!(hash, LARGER_GAS, "got {hash:#x}");
-    let hash = fingerprint(elastic_gas(20_000, 0.45, 2).unwrap(), 200_000);
+    let hash = fingerprint(
+        on_lists_of_skin_a_quarter(elastic_gas(20_000, 0.45, 2).unwrap()),
+        200_000,
+    );
     assert_eq!(hash, LARGE_DENSE_GAS, "got {hash:#x}");
-    let hash = fingerprint(heated_gas(20_000, 0.4, 0.5, 2).unwrap(), 200_000);
+    let hash = fingerprint(
+        on_lists_of_skin_a_quarter(heated_gas(20_000, 0.4, 0.5, 2).unwrap()),
+        200_000,
+    );
     assert_eq!(hash, LARGE_DENSE_HEATED_GAS, "got {hash:#x}");
 }
 
