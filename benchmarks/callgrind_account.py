@@ -47,16 +47,19 @@ FUNCTIONS = {
     "predict": r"engine\.rs:granular_core::engine::Engine<_,_>::predict \[",
     # On neighbour lists `predict` hands over to it, and a list rebuild calls it directly.
     "listed": r"engine\.rs:granular_core::engine::Engine<_,_>::predict_listed \[",
-    "schedule": r"EventQueue::schedule \[",
-    "open": r"EventQueue::open_next \[",
+    "schedule": r"EventQueue(<T>)?::schedule \[",
+    "open": r"EventQueue(<T>)?::open_current \[",
     "plate": r"PlateMotion::first_contact \[",
     "sort": r"sort_in_memory \[",
 }
 # Self counts of code inlined into a caller, as (file:function) rows: taking the next event from
 # the queue is inlined into the event loop.
 SELF = {
-    "peek": r"queue\.rs:granular_core::engine::Dyn::run$",
+    "peek": r"queue\.rs:granular_core::engine::Engine<_,_>::run_events$",
 }
+# Rows every run has: a pattern that matches nothing no longer names the engine's functions,
+# and the account would put their instructions in the wrong row.
+REQUIRED = ("schedule", "open", "peek")
 SOURCE = ROOT / "crates" / "granular-core" / "src"
 ENGINE, CELLS = SOURCE / "engine.rs", SOURCE / "cells.rs"
 
@@ -158,6 +161,10 @@ def account(binary: Path, scene: gr.Scene, warmup: int, events: int, work: Path)
     t0, before = profile([str(binary), str(scene_file), str(warmup), "0"], work / "before.out")
     t1, after = profile([str(binary), str(scene_file), str(warmup), str(events)], work / "after.out")
     per = {k: (after[k] - before[k]) / events for k in before}
+    missing = [k for k in REQUIRED if after[k] == 0] + ([] if max(after["predict"], after["listed"]) else ["predict"])
+    if missing:
+        raise SystemExit(f"callgrind_account: no instructions found for {', '.join(missing)}: the patterns "
+                         "in FUNCTIONS and SELF no longer match the engine's function names")
     total = (t1 - t0) / events
     queue = per["schedule"] + per["open"] + per["peek"]
     prediction = max(per["predict"], per["listed"])
