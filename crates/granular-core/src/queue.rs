@@ -7,14 +7,14 @@
 //! list until the calendar is rebuilt. (For prefetching, the next buckets may join the array
 //! early, before the current one is used up: see [`EventQueue::upcoming`].) Re-scheduling a
 //! grain is O(1) outside the current bucket, where nearly all new events land, instead of
-//! O(log N) through a heap that outgrows the cache. The current bucket holds a handful of events, and what leaves it is nearly
-//! always its earliest, taken off the end: a sorted array does that with no sifting and no
-//! index of each grain's place in it. Bucket numbers grow with time, so every grain in the
-//! current bucket comes before every grain in a block, and its (time, id) order makes the
-//! queue pop in exactly the order of any other correct priority queue: ties go by the grain's
-//! id, which keeps runs deterministic however the grains are laid out in memory, and the
-//! bucket width (chosen from the pending times whenever the calendar is rebuilt) never changes
-//! a trajectory.
+//! O(log N) through a heap that outgrows the cache. The current bucket holds a handful of
+//! events, and what leaves it is nearly always its earliest, taken off the end: a sorted array
+//! does that with no sifting and no index of each grain's place in it. Bucket numbers grow with
+//! time, so every grain in the current bucket comes before every grain in a block, and its
+//! (time, id) order makes the queue pop in exactly the order of any other correct priority
+//! queue: ties go by the grain's id, which keeps runs deterministic however the grains are laid
+//! out in memory, and the bucket width (chosen from the pending times whenever the calendar is
+//! rebuilt) never changes a trajectory.
 //!
 //! A bucket's block names its grains and nothing else: a grain's time is read when its bucket
 //! opens. Adding a grain writes one line, the block, wherever the bucket lies in memory (a

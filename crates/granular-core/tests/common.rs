@@ -72,3 +72,9 @@ pub fn assert_elastic_run_conserves(sim: &mut Simulation, collisions_per_grain: 
         sim.diagnostics()
     );
 }
+
+/// `scene` on neighbour lists of skin `skin` (largest diameters; 0 for cells).
+pub fn with_skin(mut scene: Scene, skin: f64) -> Scene {
+    scene.numerics.neighbour_skin = Some(skin);
+    scene
+}

@@ -7,13 +7,9 @@
 
 mod common;
 
+use common::with_skin;
 use granular_core::presets::{elastic_gas, heated_gas};
 use granular_core::{Error, Scene, Simulation};
-
-fn with_skin(mut scene: Scene, skin: f64) -> Scene {
-    scene.numerics.neighbour_skin = Some(skin);
-    scene
-}
 
 /// The first `count` pair collisions: grain ids and times.
 fn first_collisions(scene: Scene, count: usize) -> (Vec<(u32, u32, f64)>, Simulation) {

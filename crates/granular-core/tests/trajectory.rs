@@ -4,6 +4,9 @@
 //! in its commit. (The drive's sin and cos come from the platform's libm: the fingerprints hold for
 //! one platform and toolchain, as the determinism promise does.)
 
+mod common;
+
+use common::with_skin;
 use granular_core::presets::{elastic_gas, heated_gas, vibrated_layer, VibratedLayer};
 use granular_core::{Scene, Simulation, Species};
 
@@ -36,13 +39,9 @@ fn fingerprint(scene: Scene, events: u64) -> u64 {
     hash
 }
 
-/// A dense scene on neighbour lists of skin 0.25, the skin its fingerprint was taken at:
-/// the fingerprints guard the engine's arithmetic, which a change of the default skin (now
-/// 0.3, `Scene::neighbour_skin`) leaves alone.
-fn on_lists_of_skin_a_quarter(mut scene: Scene) -> Scene {
-    scene.numerics.neighbour_skin = Some(0.25);
-    scene
-}
+/// The skin the dense gases' fingerprints were taken at: they guard the engine's arithmetic,
+/// which a change of the default skin (now 0.3, `Scene::neighbour_skin`) leaves alone.
+const FINGERPRINTED_SKIN: f64 = 0.25;
 
 #[test]
 fn elastic_gas_trajectory_is_unchanged() {
@@ -73,7 +72,7 @@ fn vibrated_layer_trajectory_is_unchanged() {
 #[test]
 fn dense_gas_on_neighbour_lists_trajectory_is_unchanged() {
     let hash = fingerprint(
-        on_lists_of_skin_a_quarter(elastic_gas(2000, 0.45, 1).unwrap()),
+        with_skin(elastic_gas(2000, 0.45, 1).unwrap(), FINGERPRINTED_SKIN),
         300_000,
     );
     assert_eq!(hash, DENSE_GAS, "got {hash:#x}");
@@ -96,12 +95,12 @@ fn gases_larger_than_a_core_cache_keep_their_trajectories() {
     let hash = fingerprint(elastic_gas(100_000, 0.3, 2).unwrap(), 200_000);
     assert_eq!(hash, LARGER_GAS, "got {hash:#x}");
     let hash = fingerprint(
-        on_lists_of_skin_a_quarter(elastic_gas(20_000, 0.45, 2).unwrap()),
+        with_skin(elastic_gas(20_000, 0.45, 2).unwrap(), FINGERPRINTED_SKIN),
         200_000,
     );
     assert_eq!(hash, LARGE_DENSE_GAS, "got {hash:#x}");
     let hash = fingerprint(
-        on_lists_of_skin_a_quarter(heated_gas(20_000, 0.4, 0.5, 2).unwrap()),
+        with_skin(heated_gas(20_000, 0.4, 0.5, 2).unwrap(), FINGERPRINTED_SKIN),
         200_000,
     );
     assert_eq!(hash, LARGE_DENSE_HEATED_GAS, "got {hash:#x}");
