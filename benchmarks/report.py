@@ -82,7 +82,7 @@ class Tier:
     growth_rounds: int = 6
     #: Timed events of each replica, and rounds of one-after-another against all-at-once.
     replica_events: int = 1_000_000
-    replica_rounds: int = 4
+    replica_rounds: int = 8
 
 
 TIERS = {
@@ -93,7 +93,7 @@ TIERS = {
         crossover_velocities=(0.03, 0.1, 0.3, 1.0, 3.0, 10.0),
         root_tolerances=(1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4),
         cell_widths=(1.0, 1.25, 1.5, 2.0, 2.5, 3.0), neighbour_skins=(0.0, 0.05, 0.1, 0.15, 0.25, 0.3, 0.4, 0.6),
-        overhead_events=1_000_000, overhead_repeats=10, replica_events=2_000_000, replica_rounds=6,
+        overhead_events=1_000_000, overhead_repeats=10, replica_events=2_000_000, replica_rounds=12,
     ),
     "quick": Tier(
         name="quick", sizes=(1_000, 10_000), warmup_collisions=20, heated_warmup_collisions=10,
@@ -485,12 +485,14 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
 
 def replicas(tier: Tier) -> dict:
     """Replicas: one B1 gas at φ = 0.30 and N = 10 976 per usable core (seeds 1, 2, …), each
-    equilibrated, then ``tier.replica_rounds`` rounds of ``tier.replica_events`` events each:
-    one after another (``sim.run``), then all at once (``gr.run_replicas``). The speed-up is
-    the one-after-another time over the all-at-once time; other work only slows a run, so the
-    fastest of each side judges, and the median of the rounds' ratios shows the noise. Each round
-    also measures what the machine itself gives (``machine_scaling``), so that both are taken in
-    the same minutes of a machine whose load drifts."""
+    equilibrated and run once on the thread pool untimed, then ``tier.replica_rounds`` rounds of
+    ``tier.replica_events`` events each: one after another (``sim.run``) and all at once
+    (``gr.run_replicas``), the two taking turns at going first so that a machine whose load
+    drifts slows both sides of a round alike. The speed-up is the one-after-another time over
+    the all-at-once time; the target uses the median of the rounds' ratios, as the cost growth
+    does, and the fastest of each side is shown beside it. Every other round also measures what
+    the machine itself gives (``machine_scaling``), on seed 1's equilibrated state, so that both
+    are taken in the same minutes."""
     cores = usable_cpus()
     record = {"scene": "B1", "variant": "φ=0.30", "n": REFERENCE_N, "replicas": cores,
               "events": tier.replica_events, "sequential_seconds": [], "parallel_seconds": [],
@@ -502,28 +504,42 @@ def replicas(tier: Tier) -> dict:
     sims = [gr.Simulation(gr.Scene.elastic_gas(REFERENCE_N, 0.30, seed=seed)) for seed in range(1, cores + 1)]
     for sim in sims:
         equilibrate_gas(sim, tier)
+    # The gases were equilibrated on one core: one untimed stretch on the thread pool first.
+    gr.run_replicas(sims, events=max(1, tier.replica_events // 10))
+
+    def one_after_another() -> None:
+        start = time.perf_counter()
+        for sim in sims:
+            sim.run(events=tier.replica_events)
+        record["sequential_seconds"].append(time.perf_counter() - start)
+
+    def all_at_once() -> None:
+        start = time.perf_counter()
+        gr.run_replicas(sims, events=tier.replica_events)
+        record["parallel_seconds"].append(time.perf_counter() - start)
+
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "scene.toml"
-        path.write_text(sims[0].scene.to_toml())
-        for _ in range(tier.replica_rounds):
-            start = time.perf_counter()
-            for sim in sims:
-                sim.run(events=tier.replica_events)
-            record["sequential_seconds"].append(time.perf_counter() - start)
-            start = time.perf_counter()
-            gr.run_replicas(sims, events=tier.replica_events)
-            record["parallel_seconds"].append(time.perf_counter() - start)
-            alone, together = machine_scaling(path, sims[0].n, cores, tier)
-            record["process_alone_seconds"].append(alone)
-            record["process_together_seconds"].append(together)
-    record["speedup"] = min(record["sequential_seconds"]) / min(record["parallel_seconds"])
+        state = sims[0].snapshot()
+        path.write_text(sims[0].scene.with_grains(state.positions, state.velocities).to_toml())
+        for round_ in range(tier.replica_rounds):
+            sides = (one_after_another, all_at_once) if round_ % 2 == 0 else (all_at_once, one_after_another)
+            for side in sides:
+                side()
+            if round_ % 2 == 1 or tier.replica_rounds == 1:
+                alone, together = machine_scaling(path, sims[0].n, cores, tier)
+                record["process_alone_seconds"].append(alone)
+                record["process_together_seconds"].append(together)
+    record["speedup_fastest"] = min(record["sequential_seconds"]) / min(record["parallel_seconds"])
     ratios = np.array(record["sequential_seconds"]) / np.array(record["parallel_seconds"])
-    record["speedup_median"] = float(np.median(ratios))
-    record["process_speedup"] = cores * min(record["process_alone_seconds"]) / min(record["process_together_seconds"])
+    record["speedup"] = float(np.median(ratios))
+    record["speedup_low"], record["speedup_high"] = float(ratios.min()), float(ratios.max())
+    record["process_speedup"] = float(np.median(cores * np.array(record["process_alone_seconds"])
+                                                / np.array(record["process_together_seconds"])))
     say(f"replicas: {cores} B1 gases of {REFERENCE_N} grains, {tier.replica_events} events each: "
-        f"{record['speedup']:.2f}× faster all at once than one after another (fastest runs; median of "
-        f"{len(ratios)} rounds {record['speedup_median']:.2f}×); {cores} separate processes at once: "
-        f"{record['process_speedup']:.2f}×")
+        f"{record['speedup']:.2f}× faster all at once than one after another (median of {len(ratios)} rounds, "
+        f"{record['speedup_low']:.2f}× to {record['speedup_high']:.2f}×; fastest runs {record['speedup_fastest']:.2f}×); "
+        f"{cores} separate processes at once: {record['process_speedup']:.2f}×")
     return record
 
 
@@ -797,8 +813,9 @@ def targets(results: dict) -> list[list]:
     if "speedup" in rep:
         rows.append([f"Replicas: {rep['replicas']} B1 gases (φ = 0.30, N = {rep['n']}) in one call, against "
                      "one after another", wanted,
-                     f"{rep['speedup']:.2f}× (fastest runs; median of {len(rep['parallel_seconds'])} rounds "
-                     f"{rep['speedup_median']:.2f}×; {rep['replicas']} separate processes at once reach "
+                     f"{rep['speedup']:.2f}× (median of {len(rep['parallel_seconds'])} rounds, "
+                     f"{rep['speedup_low']:.2f}× to {rep['speedup_high']:.2f}×; fastest runs "
+                     f"{rep['speedup_fastest']:.2f}×; {rep['replicas']} separate processes at once reach "
                      f"{rep['process_speedup']:.2f}× on this machine)",
                      verdict(rep["speedup"] >= 0.9 * rep["replicas"])])
     else:
@@ -1052,24 +1069,29 @@ def write_report(results: dict, out: Path) -> None:
     lines += ["## Replicas", "",
               f"{rep['replicas']} B1 gases at φ = 0.30 of {rep['n']} grains each (seeds 1 to {rep['replicas']}), "
               f"equilibrated, then in each round {rep['events']} events of each: one after another by "
-              "`sim.run(events=...)`, then all at once by `gr.run_replicas(sims, events=...)` (the engine's "
-              "thread pool, one replica per thread). Each replica follows the same trajectory either way; the "
-              "speed-up is the first time over the second.", ""]
+              "`sim.run(events=...)` and all at once by `gr.run_replicas(sims, events=...)` (the engine's "
+              "thread pool, one replica per thread), the two taking turns at going first. Each replica follows "
+              "the same trajectory either way; a round's speed-up is the first time over the second.", ""]
     if "speedup" in rep:
-        lines += table(["round", "one after another (s)", "all at once (s)", "speed-up",
-                        "one process alone (s)", f"{rep['replicas']} processes at once (s)", "their speed-up"],
-                       [[k + 1, g(a, 4), g(b, 4), f"{a / b:.2f}×", g(c, 4), g(d, 4),
+        lines += table(["round", "first", "one after another (s)", "all at once (s)", "speed-up"],
+                       [[k + 1, "one after another" if k % 2 == 0 else "all at once", g(a, 4), g(b, 4),
+                         f"{a / b:.2f}×"]
+                        for k, (a, b) in enumerate(zip(rep["sequential_seconds"], rep["parallel_seconds"],
+                                                       strict=True))])
+        lines += [f"Median of the rounds: **{rep['speedup']:.2f}×** (the target's figure); fastest of each side: "
+                  f"{rep['speedup_fastest']:.2f}×.", ""]
+        lines += table(["measured after round", "one process alone (s)", f"{rep['replicas']} processes at once (s)",
+                        "their speed-up"],
+                       [[2 * k + 2 if len(rep["parallel_seconds"]) > 1 else 1, g(c, 4), g(d, 4),
                          f"{rep['replicas'] * c / d:.2f}×"]
-                        for k, (a, b, c, d) in enumerate(zip(rep["sequential_seconds"], rep["parallel_seconds"],
-                                                             rep["process_alone_seconds"],
-                                                             rep["process_together_seconds"], strict=True))])
-        lines += [f"Fastest of each side: {rep['speedup']:.2f}×.", "",
-                  f"What the machine gives to work that shares nothing, measured in the same rounds: the same run "
-                  f"({rep['events']} events of seed 1's scene after {rep['n']} warm-up events, from its TOML) in "
-                  f"one process alone and in {rep['replicas']} processes at once, which warm up first and start "
-                  "their timed runs together (the slowest of them counts); throughput over the lone process's, "
-                  f"fastest of each side: **{rep['process_speedup']:.2f}×**, the most any parallel code reaches "
-                  "here.", ""]
+                        for k, (c, d) in enumerate(zip(rep["process_alone_seconds"],
+                                                       rep["process_together_seconds"], strict=True))])
+        lines += [f"What the machine gives to work that shares nothing, measured between the rounds: the same run "
+                  f"({rep['events']} events of seed 1's equilibrated state after {rep['n']} warm-up events, from "
+                  f"its TOML) in one process alone and in {rep['replicas']} processes at once, which warm up first "
+                  "and start their timed runs together (the slowest of them counts); throughput over the lone "
+                  f"process's, median of the {len(rep['process_alone_seconds'])} measurements: "
+                  f"**{rep['process_speedup']:.2f}×**, the most any parallel code reaches here.", ""]
     else:
         lines += [f"Not measured: {rep['skipped']}.", ""]
 
