@@ -435,7 +435,7 @@ def python_rate(path: str, warmup: int, events: int, on_signal: bool = False) ->
 def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     """B1 at φ = 0.30 and the reference size: the same warm-up and timed events from the same
     scene text, run by ``sim.run(events=...)`` and by the Rust example, each in a fresh process so
-    that both start alike, alternately. Other work only slows a run, so the fastest run of each
+    that both start alike, alternately, the two taking turns at going first. Other work only slows a run, so the fastest run of each
     side gives the overhead; the mean ratio of the pairs and its standard error show the noise."""
     scene = b1(REFERENCE_N, 0.30)
     warmup = 40 * REFERENCE_N  # about 25 collisions per grain at this density
@@ -455,8 +455,9 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
         runs = [("python", [sys.executable, __file__, "--python-rate"])]
         if binary is not None:
             runs.append(("rust", [str(binary)]))
-        for _ in range(tier.overhead_repeats):
-            for side, command in runs:
+        for repeat in range(tier.overhead_repeats):
+            # The sides take turns at going first, so that a drifting load favours neither.
+            for side, command in runs if repeat % 2 == 0 else runs[::-1]:
                 out = subprocess.run([*command, str(path), str(warmup), str(tier.overhead_events)],
                                      check=True, capture_output=True, text=True).stdout
                 run = json.loads(out.strip().splitlines()[-1])
