@@ -434,9 +434,10 @@ def python_rate(path: str, warmup: int, events: int, on_signal: bool = False) ->
 
 def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     """B1 at φ = 0.30 and the reference size: the same warm-up and timed events from the same
-    scene text, run by ``sim.run(events=...)`` and by the Rust example, each in a fresh process so
-    that both start alike, alternately, the two taking turns at going first. Other work only slows a run, so the fastest run of each
-    side gives the overhead; the mean ratio of the pairs and its standard error show the noise."""
+    scene text, run by ``sim.run(events=...)`` and by the Rust example, each in a fresh process
+    so that both start alike, alternately, the two taking turns at going first. Other work only
+    slows a run, so the fastest run of each side gives the overhead; the mean ratio of the pairs
+    and its standard error show the noise."""
     scene = b1(REFERENCE_N, 0.30)
     warmup = 40 * REFERENCE_N  # about 25 collisions per grain at this density
     record = {"scene": "B1", "variant": "φ=0.30", "n": scene.n, "warmup_events": warmup,
@@ -539,7 +540,8 @@ def replicas(tier: Tier) -> dict:
                                                 / np.array(record["process_together_seconds"])))
     say(f"replicas: {cores} B1 gases of {REFERENCE_N} grains, {tier.replica_events} events each: "
         f"{record['speedup']:.2f}× faster all at once than one after another (median of {len(ratios)} rounds, "
-        f"{record['speedup_low']:.2f}× to {record['speedup_high']:.2f}×; fastest runs {record['speedup_fastest']:.2f}×); "
+        f"{record['speedup_low']:.2f}× to {record['speedup_high']:.2f}×; fastest runs "
+        f"{record['speedup_fastest']:.2f}×); "
         f"{cores} separate processes at once: {record['process_speedup']:.2f}×")
     return record
 
@@ -1069,7 +1071,8 @@ def write_report(results: dict, out: Path) -> None:
     rep = results["replicas"]
     lines += ["## Replicas", "",
               f"{rep['replicas']} B1 gases at φ = 0.30 of {rep['n']} grains each (seeds 1 to {rep['replicas']}), "
-              f"equilibrated, then in each round {rep['events']} events of each: one after another by "
+              f"equilibrated and run once on the thread pool untimed, then in each round {rep['events']} events of "
+              "each: one after another by "
               "`sim.run(events=...)` and all at once by `gr.run_replicas(sims, events=...)` (the engine's "
               "thread pool, one replica per thread), the two taking turns at going first. Each replica follows "
               "the same trajectory either way; a round's speed-up is the first time over the second.", ""]
