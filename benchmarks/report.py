@@ -498,7 +498,8 @@ def replicas(tier: Tier) -> dict:
     cores = usable_cpus()
     record = {"scene": "B1", "variant": "φ=0.30", "n": REFERENCE_N, "replicas": cores,
               "events": tier.replica_events, "sequential_seconds": [], "parallel_seconds": [],
-              "process_alone_seconds": [], "process_together_seconds": []}
+              "first_side": [], "process_alone_seconds": [], "process_together_seconds": [],
+              "process_after_round": []}
     if cores < 2:
         record["skipped"] = "one usable core"
         say("replicas: not measured (one usable core)")
@@ -524,14 +525,17 @@ def replicas(tier: Tier) -> dict:
         path = Path(folder) / "scene.toml"
         state = sims[0].snapshot()
         path.write_text(sims[0].scene.with_grains(state.positions, state.velocities).to_toml())
+        sides = [("one after another", one_after_another), ("all at once", all_at_once)]
         for round_ in range(tier.replica_rounds):
-            sides = (one_after_another, all_at_once) if round_ % 2 == 0 else (all_at_once, one_after_another)
-            for side in sides:
+            order = sides if round_ % 2 == 0 else sides[::-1]
+            record["first_side"].append(order[0][0])
+            for _, side in order:
                 side()
             if round_ % 2 == 1 or tier.replica_rounds == 1:
                 alone, together = machine_scaling(path, sims[0].n, cores, tier)
                 record["process_alone_seconds"].append(alone)
                 record["process_together_seconds"].append(together)
+                record["process_after_round"].append(round_ + 1)
     record["speedup_fastest"] = min(record["sequential_seconds"]) / min(record["parallel_seconds"])
     ratios = np.array(record["sequential_seconds"]) / np.array(record["parallel_seconds"])
     record["speedup"] = float(np.median(ratios))
@@ -1078,18 +1082,16 @@ def write_report(results: dict, out: Path) -> None:
               "the same trajectory either way; a round's speed-up is the first time over the second.", ""]
     if "speedup" in rep:
         lines += table(["round", "first", "one after another (s)", "all at once (s)", "speed-up"],
-                       [[k + 1, "one after another" if k % 2 == 0 else "all at once", g(a, 4), g(b, 4),
-                         f"{a / b:.2f}×"]
-                        for k, (a, b) in enumerate(zip(rep["sequential_seconds"], rep["parallel_seconds"],
-                                                       strict=True))])
+                       [[k + 1, first, g(a, 4), g(b, 4), f"{a / b:.2f}×"]
+                        for k, (first, a, b) in enumerate(zip(rep["first_side"], rep["sequential_seconds"],
+                                                              rep["parallel_seconds"], strict=True))])
         lines += [f"Median of the rounds: **{rep['speedup']:.2f}×** (the target's figure); fastest of each side: "
                   f"{rep['speedup_fastest']:.2f}×.", ""]
         lines += table(["measured after round", "one process alone (s)", f"{rep['replicas']} processes at once (s)",
                         "their speed-up"],
-                       [[2 * k + 2 if len(rep["parallel_seconds"]) > 1 else 1, g(c, 4), g(d, 4),
-                         f"{rep['replicas'] * c / d:.2f}×"]
-                        for k, (c, d) in enumerate(zip(rep["process_alone_seconds"],
-                                                       rep["process_together_seconds"], strict=True))])
+                       [[after, g(c, 4), g(d, 4), f"{rep['replicas'] * c / d:.2f}×"]
+                        for after, c, d in zip(rep["process_after_round"], rep["process_alone_seconds"],
+                                               rep["process_together_seconds"], strict=True)])
         lines += [f"What the machine gives to work that shares nothing, measured between the rounds: the same run "
                   f"({rep['events']} events of seed 1's equilibrated state after {rep['n']} warm-up events, from "
                   f"its TOML) in one process alone and in {rep['replicas']} processes at once, which warm up first "

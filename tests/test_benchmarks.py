@@ -51,6 +51,7 @@ def test_smoke_report_writes_every_file_and_scene(tmp_path):
         assert len(replicas["sequential_seconds"]) == len(replicas["parallel_seconds"]) == 1
         # the machine's own scaling is measured in the same rounds
         assert len(replicas["process_alone_seconds"]) == len(replicas["process_together_seconds"]) == 1
+        assert replicas["first_side"] == ["one after another"] and replicas["process_after_round"] == [1]
         assert replicas["speedup"] > 0 and replicas["speedup_fastest"] > 0 and replicas["process_speedup"] > 0
     assert results["machine"]["commit"]
     # every measurement printed its line as it finished
