@@ -80,6 +80,18 @@ const NO_EVENT: Event = Event {
 /// event begins ([`Simulation::read_partner_counters`]).
 const COUNTER_UNREAD: u32 = 0;
 
+impl Kind {
+    /// A pair event with `partner` as the pair tests find it, its partner's counter not yet
+    /// read ([`COUNTER_UNREAD`]).
+    #[inline]
+    const fn pair_found(partner: u32) -> Kind {
+        Kind::Pair {
+            partner,
+            partner_counter: COUNTER_UNREAD,
+        }
+    }
+}
+
 /// Values of `PackedKind::partner` that name a kind other than a pair, above every place.
 const CROSS: u32 = u32::MAX - 5;
 const WALL: u32 = u32::MAX - 4;
@@ -1261,10 +1273,7 @@ impl Simulation {
             Kind::Pair { partner, .. } if self.defer_counters => {
                 self.queue.prefetch(partner as usize);
                 self.unread_counters.push((k as u32, partner));
-                Kind::Pair {
-                    partner,
-                    partner_counter: COUNTER_UNREAD,
-                }
+                Kind::pair_found(partner)
             }
             Kind::Pair { partner, .. } => Kind::Pair {
                 partner,
@@ -2742,10 +2751,7 @@ impl<'a, const GRAVITY: bool> Partners<'a, GRAVITY> {
         if t < best.time && t < self.flight[j].event_time {
             *best = Event {
                 time: t,
-                kind: Kind::Pair {
-                    partner: j as u32,
-                    partner_counter: COUNTER_UNREAD,
-                },
+                kind: Kind::pair_found(j as u32),
             };
         }
     }
@@ -3130,10 +3136,7 @@ mod tests {
         let mut sim = Simulation::new(crate::presets::elastic_gas(200, 0.3, 1).unwrap()).unwrap();
         let pair = |partner: usize| Event {
             time: 1.0,
-            kind: Kind::Pair {
-                partner: partner as u32,
-                partner_counter: COUNTER_UNREAD,
-            },
+            kind: Kind::pair_found(partner as u32),
         };
         let stored_counter = |sim: &Simulation, k: usize| match sim.event(k).kind {
             Kind::Pair {

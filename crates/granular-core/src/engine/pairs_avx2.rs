@@ -15,7 +15,7 @@ use std::mem::offset_of;
 
 use glam::DVec3;
 
-use super::{Event, Flight, Kind, Partners, Radii, COUNTER_UNREAD};
+use super::{Event, Flight, Kind, Partners, Radii};
 use crate::neighbours::{load_point, split, transpose_points, OWN_IMAGE, PLACE_BITS};
 
 /// Whether this processor runs the four-wide test (checked once and remembered by std).
@@ -224,10 +224,7 @@ unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
             _mm256_storeu_pd(t.as_mut_ptr(), contact_time);
             *best = Event {
                 time: t[k],
-                kind: Kind::Pair {
-                    partner: j[k] as u32,
-                    partner_counter: COUNTER_UNREAD,
-                },
+                kind: Kind::pair_found(j[k] as u32),
             };
         }
     }

@@ -12,7 +12,7 @@ use std::arch::x86_64::*;
 
 use glam::DVec3;
 
-use super::{Event, Flight, Kind, Partners, Radii, COUNTER_UNREAD};
+use super::{Event, Flight, Kind, Partners, Radii};
 use crate::neighbours::split;
 
 /// Whether this processor runs the eight-wide test (checked once and remembered by std).
@@ -242,10 +242,7 @@ unsafe fn tests<const GRAVITY: bool, const SHIFTED: bool, const ONE_SIZE: bool>(
                     at & at.wrapping_neg(),
                     contact_time,
                 )),
-                kind: Kind::Pair {
-                    partner: j[k] as u32,
-                    partner_counter: COUNTER_UNREAD,
-                },
+                kind: Kind::pair_found(j[k] as u32),
             };
         }
     }
