@@ -250,11 +250,17 @@ def measure_gas(gas: gr.Scene, tier: Tier, **labels) -> tuple[dict, gr.Simulatio
 def paired_growth(small: gr.Simulation, large: gr.Simulation, tier: Tier, **labels) -> dict:
     """Collisions/s of the large gas over the small one's, from ``tier.growth_rounds`` rounds of
     one timed stretch of each, back to back: a slow moment of the machine slows both sides of a
-    round, so the ratios scatter less than ratios of rates measured minutes apart."""
+    round, so the ratios scatter less than ratios of rates measured minutes apart. The two
+    sides take turns at going first, so that neither always runs in the other's wake."""
     events = max(1, tier.gas_events // tier.growth_rounds)
     rates = {"small": [], "large": []}
-    for _ in range(tier.growth_rounds):
-        for side, sim in (("small", small), ("large", large)):
+    first_side = []
+    for round_ in range(tier.growth_rounds):
+        order = (("small", small), ("large", large))
+        if round_ % 2:
+            order = order[::-1]
+        first_side.append(order[0][0])
+        for side, sim in order:
             before = sim.counters["pair_collisions"]
             start = time.perf_counter()
             sim.run(events=events)
@@ -263,7 +269,8 @@ def paired_growth(small: gr.Simulation, large: gr.Simulation, tier: Tier, **labe
     ratios = [b / a for a, b in zip(rates["small"], rates["large"])]
     record = {**labels, "small_n": small.n, "large_n": large.n, "events_per_stretch": events,
               "small_collisions_per_second": rates["small"], "large_collisions_per_second": rates["large"],
-              "ratios": ratios, "median": float(np.median(ratios)), "low": min(ratios), "high": max(ratios)}
+              "first_side": first_side, "ratios": ratios, "median": float(np.median(ratios)),
+              "low": min(ratios), "high": max(ratios)}
     say(f"{record['scene']:<4} {record['variant']:<22} collisions/s at N={large.n} over N={small.n}: "
         f"median {record['median']:.3g} of {len(ratios)} paired stretches ({record['low']:.3g} to "
         f"{record['high']:.3g})")
@@ -949,7 +956,8 @@ def write_report(results: dict, out: Path) -> None:
         lines += [f"Cost growth, paired: each series' {sizes[0]}- and {sizes[1]}-grain gases, kept "
                   "running after their measurements below, take turns at timed stretches of "
                   f"{results['growth'][0]['events_per_stretch']} events, so a slow moment of the machine slows "
-                  "both sides of a pair; the targets use the median ratio.", ""]
+                  "both sides of a pair; the larger gas goes first in every other pair, and the targets "
+                  "use the median ratio.", ""]
         lines += table(["scene", "", "collisions/s ratio, median", "lowest", "highest", "pairs"],
                        [[r["scene"], r["variant"], g(r["median"]), g(r["low"]), g(r["high"]), len(r["ratios"])]
                         for r in results["growth"]])

@@ -35,6 +35,7 @@ def test_smoke_report_writes_every_file_and_scene(tmp_path):
     # the paired cost-growth ratio of each of the four gas series
     assert [(r["scene"], len(r["ratios"])) for r in results["growth"]] == [("B1", 2)] * 2 + [("B2", 2)] * 2
     assert all(r["low"] <= r["median"] <= r["high"] for r in results["growth"])
+    assert all(r["first_side"] == ["small", "large"] for r in results["growth"])
     assert "Cost growth, paired" in report
     assert [r["scene"] for r in results["layers"]] == ["B3", "B4", "B5"]
     assert set(results["knobs"]) == {"contact_time", "crossover_velocity", "root_tolerance", "cell_width",
