@@ -442,13 +442,15 @@ def python_rate(path: str, warmup: int, events: int, on_signal: bool = False) ->
 def python_overhead(tier: Tier, skip_rust: bool) -> dict:
     """B1 at φ = 0.30 and the reference size: the same warm-up and timed events from the same
     scene text, run by ``sim.run(events=...)`` and by the Rust example, each in a fresh process
-    so that both start alike, alternately, the two taking turns at going first. Other work only
+    so that both start alike, alternately, the two taking turns at going first, and both on the
+    same CPU, so that a CPU the host's other guests slow slows both sides. Other work only
     slows a run, so the fastest run of each side gives the overhead; the mean ratio of the pairs
     and its standard error show the noise."""
     scene = b1(REFERENCE_N, 0.30)
     warmup = 40 * REFERENCE_N  # about 25 collisions per grain at this density
+    cpu = one_cpu()
     record = {"scene": "B1", "variant": "φ=0.30", "n": scene.n, "warmup_events": warmup,
-              "events": tier.overhead_events, "python_seconds": [], "rust_seconds": []}
+              "events": tier.overhead_events, "cpu": cpu, "python_seconds": [], "rust_seconds": []}
     binary = None
     if skip_rust:
         record["rust_skipped"] = "--skip-rust"
@@ -467,7 +469,9 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
             # The sides take turns at going first, so that a drifting load favours neither.
             for side, command in runs if repeat % 2 == 0 else runs[::-1]:
                 out = subprocess.run([*command, str(path), str(warmup), str(tier.overhead_events)],
-                                     check=True, capture_output=True, text=True).stdout
+                                     check=True, capture_output=True, text=True,
+                                     preexec_fn=None if cpu is None else lambda: os.sched_setaffinity(0, {cpu})
+                                     ).stdout
                 run = json.loads(out.strip().splitlines()[-1])
                 record[f"{side}_seconds"].append(run["seconds"])
                 record[f"{side}_pair_collisions"] = run["pair_collisions"]
@@ -594,6 +598,12 @@ def machine_scaling(path: Path, warmup: int, cores: int, tier: Tier) -> tuple[fl
 def usable_cpus() -> int:
     """The CPUs this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def one_cpu() -> int | None:
+    """The last CPU this process may run on, to pin a measurement's processes to, or None where
+    the system cannot pin."""
+    return max(os.sched_getaffinity(0)) if hasattr(os, "sched_setaffinity") else None
 
 
 def machine() -> dict:
@@ -1061,7 +1071,8 @@ def write_report(results: dict, out: Path) -> None:
               f"B1 at φ = 0.30, N = {o['n']}: {o['warmup_events']} warm-up events and then {o['events']} timed "
               "events from the same scene TOML (`scene.to_toml()`), once by `sim.run(events=...)` and once by "
               "the Rust example `crates/granular-core/examples/rate.rs` (`Scene::from_toml`, "
-              "`Simulation::advance`), each in a fresh process, in "
+              "`Simulation::advance`), each in a fresh process"
+              + ("" if o.get("cpu") is None else f" pinned to CPU {o['cpu']}") + ", in "
               f"{len(o['python_seconds'])} alternating pairs of runs. Other work on the machine only slows a "
               "run, so the fastest run of each side is compared; each pair also gives a ratio of times, whose "
               "mean ± its standard error shows how noisy the machine was. The fastest runs:",

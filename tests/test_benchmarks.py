@@ -2,6 +2,7 @@
 so none are checked)."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -54,6 +55,9 @@ def test_smoke_report_writes_every_file_and_scene(tmp_path):
         assert len(replicas["process_alone_seconds"]) == len(replicas["process_together_seconds"]) == 1
         assert replicas["first_side"] == ["one after another"] and replicas["process_after_round"] == [1]
         assert replicas["speedup"] > 0 and replicas["speedup_fastest"] > 0 and replicas["process_speedup"] > 0
+    # both sides of the Python layer's pairs run on one CPU this process may use
+    if hasattr(os, "sched_setaffinity"):
+        assert results["overhead"]["cpu"] in os.sched_getaffinity(0)
     assert results["machine"]["commit"]
     # every measurement printed its line as it finished
     assert result.stdout.count("events/s") >= len(results["gases"]) + 3
