@@ -16,6 +16,7 @@ Units: σ = 1, m = 1, g = 1 (times in √(σ/g), energies in m g σ).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import math
@@ -465,18 +466,17 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
         runs = [("python", [sys.executable, __file__, "--python-rate"])]
         if binary is not None:
             runs.append(("rust", [str(binary)]))
-        for repeat in range(tier.overhead_repeats):
-            # The sides take turns at going first, so that a drifting load favours neither.
-            for side, command in runs if repeat % 2 == 0 else runs[::-1]:
-                out = subprocess.run([*command, str(path), str(warmup), str(tier.overhead_events)],
-                                     check=True, capture_output=True, text=True,
-                                     preexec_fn=None if cpu is None else lambda: os.sched_setaffinity(0, {cpu})
-                                     ).stdout
-                run = json.loads(out.strip().splitlines()[-1])
-                record[f"{side}_seconds"].append(run["seconds"])
-                record[f"{side}_pair_collisions"] = run["pair_collisions"]
-                if "pair_test_width" in run:
-                    record["pair_test_width"] = run["pair_test_width"]
+        with pinned_to(cpu):
+            for repeat in range(tier.overhead_repeats):
+                # The sides take turns at going first, so that a drifting load favours neither.
+                for side, command in runs if repeat % 2 == 0 else runs[::-1]:
+                    out = subprocess.run([*command, str(path), str(warmup), str(tier.overhead_events)],
+                                         check=True, capture_output=True, text=True).stdout
+                    run = json.loads(out.strip().splitlines()[-1])
+                    record[f"{side}_seconds"].append(run["seconds"])
+                    record[f"{side}_pair_collisions"] = run["pair_collisions"]
+                    if "pair_test_width" in run:
+                        record["pair_test_width"] = run["pair_test_width"]
     python = min(record["python_seconds"])
     record["python_events_per_second"] = tier.overhead_events / python
     if record["rust_seconds"]:
@@ -604,6 +604,21 @@ def one_cpu() -> int | None:
     """The last CPU this process may run on, to pin a measurement's processes to, or None where
     the system cannot pin."""
     return max(os.sched_getaffinity(0)) if hasattr(os, "sched_setaffinity") else None
+
+
+@contextlib.contextmanager
+def pinned_to(cpu: int | None):
+    """Runs the block with this thread, and so every process it starts, on ``cpu`` alone (on
+    every CPU it may use where ``cpu`` is None), then gives the thread back its CPUs."""
+    if cpu is None:
+        yield
+        return
+    allowed = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {cpu})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, allowed)
 
 
 def machine() -> dict:
