@@ -60,8 +60,8 @@ pub enum Kind {
     },
 }
 
-/// A grain's next event as the engine reads it; it is stored as a [`PackedKind`] in the
-/// grain's queue [`Tag`] and the flight record's `event_time`.
+/// A grain's next event as the engine reads it; it is stored as a `PackedKind` in the
+/// grain's queue `Tag` and the flight record's `event_time`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub time: f64,

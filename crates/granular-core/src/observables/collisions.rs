@@ -75,7 +75,7 @@ impl CollisionRates {
         Ok(())
     }
 
-    /// Raw counts of grain participations, indexed [phase][height].
+    /// Raw counts of grain participations, indexed `[phase][height]`.
     pub fn counts(&self) -> Vec<Vec<u64>> {
         self.counts.chunks(self.n_z).map(|c| c.to_vec()).collect()
     }

@@ -99,7 +99,7 @@ pub struct VelocityHistogramSpec {
     /// The slab [z0, z1) holding the grain centres that are sampled.
     pub z0: f64,
     pub z1: f64,
-    /// Increasing bin edges of the scaled velocity w: bin k is [edges[k], edges[k + 1]).
+    /// Increasing bin edges of the scaled velocity w: bin k is `[edges[k], edges[k + 1])`.
     pub edges: Vec<f64>,
     pub reference: Reference,
 }
