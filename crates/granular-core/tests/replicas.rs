@@ -2,7 +2,9 @@
 
 mod common;
 
-use granular_core::replicas::{advance_all, advance_each, Stop};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use granular_core::replicas::{advance_all, advance_in_chunks, Stop};
 use granular_core::scene::Grains;
 use granular_core::{
     presets, Container, Counters, End, Error, Progress, Scene, Side, Simulation, Snapshot, Vertical,
@@ -116,12 +118,10 @@ fn the_number_of_threads_changes_nothing() {
     }
 }
 
-#[test]
-fn chunked_replicas_with_their_own_stops_match_single_runs() {
-    // Each replica stops at its own time or event budget, in chunks of events, as the Python
-    // bindings drive them; a replica that has arrived is simply left out of later chunks.
-    let scenes = heated_gases();
-    let stops = [
+/// Each replica's own stop: a time, or an event budget (which 1 000-event chunks do not
+/// divide), so that the replicas arrive after different numbers of chunks.
+fn own_stops() -> [Stop; 4] {
+    [
         Stop {
             end: End::Time(1.5),
             max_events: u64::MAX,
@@ -138,7 +138,15 @@ fn chunked_replicas_with_their_own_stops_match_single_runs() {
             end: End::Time(0.5),
             max_events: u64::MAX,
         },
-    ];
+    ]
+}
+
+#[test]
+fn chunked_replicas_with_their_own_stops_match_single_runs() {
+    // Chunks as the Python bindings run them, on pools of fewer, as many and more threads
+    // than replicas lest a replica's chunks depend on which thread takes them.
+    let scenes = heated_gases();
+    let stops = own_stops();
     let expected: Vec<State> = scenes
         .iter()
         .zip(&stops)
@@ -148,43 +156,72 @@ fn chunked_replicas_with_their_own_stops_match_single_runs() {
             state(&sim)
         })
         .collect();
+    for threads in [1, 3, 4, 6] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut sims: Vec<Simulation> = scenes
+            .iter()
+            .map(|s| Simulation::new(s.clone()).unwrap())
+            .collect();
+        let chunks = std::sync::atomic::AtomicU64::new(0);
+        let ended = pool.install(|| {
+            advance_in_chunks(&mut sims, &stops, 1_000, &AtomicBool::new(false), |_, _| {
+                chunks.fetch_add(1, Ordering::Relaxed);
+            })
+        });
+        let ended: Vec<Progress> = ended.into_iter().map(|e| e.unwrap().unwrap()).collect();
+        assert_eq!(
+            ended,
+            [
+                Progress::ReachedTime,
+                Progress::ReachedTime,
+                Progress::EventBudgetUsed,
+                Progress::ReachedTime
+            ]
+        );
+        let got: Vec<State> = sims.iter().map(state).collect();
+        assert_eq!(got, expected, "{threads} threads");
+        assert_eq!(sims[2].counters().events, 12_345);
+        // every chunk but each replica's last ran its 1 000 events
+        let events: u64 = sims.iter().map(|s| s.counters().events).sum();
+        assert!(chunks.load(Ordering::Relaxed) <= events.div_ceil(1_000) + 4);
+    }
+}
 
+#[test]
+fn a_halt_stops_every_replica_after_its_chunk_and_leaves_it_usable() {
+    // Halted after the first chunk anywhere, as Ctrl-C does; each replica then runs on alone
+    // to its stop and reaches the state it reaches without the halt.
+    let scenes = heated_gases();
+    let stops = own_stops();
     let mut sims: Vec<Simulation> = scenes
         .iter()
         .map(|s| Simulation::new(s.clone()).unwrap())
         .collect();
-    let mut left: Vec<u64> = stops.iter().map(|s| s.max_events).collect();
-    let mut active: Vec<usize> = (0..sims.len()).collect();
-    const CHUNK: u64 = 1000;
-    while !active.is_empty() {
-        let mut running: Vec<&mut Simulation> = sims
-            .iter_mut()
-            .enumerate()
-            .filter(|(k, _)| active.contains(k))
-            .map(|(_, s)| s)
-            .collect();
-        let chunk: Vec<Stop> = active
-            .iter()
-            .map(|&k| Stop {
-                end: stops[k].end,
-                max_events: left[k].min(CHUNK),
-            })
-            .collect();
-        let before: Vec<u64> = running.iter().map(|s| s.counters().events).collect();
-        let progress = advance_each(&mut running, &chunk);
-        let after: Vec<u64> = running.iter().map(|s| s.counters().events).collect();
-        let mut still = Vec::new();
-        for (j, &k) in active.iter().enumerate() {
-            left[k] -= after[j] - before[j];
-            if progress[j].as_ref().unwrap() == &Progress::EventBudgetUsed && left[k] > 0 {
-                still.push(k);
-            }
-        }
-        active = still;
+    let halt = AtomicBool::new(false);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let ended = pool.install(|| {
+        advance_in_chunks(&mut sims, &stops, 1_000, &halt, |_, _| {
+            halt.store(true, Ordering::Relaxed)
+        })
+    });
+    assert!(ended.iter().all(Option::is_none), "{ended:?}");
+    // at most one chunk each, for the threads that had taken one when the halt came
+    assert!(sims.iter().all(|s| s.counters().events <= 1_000));
+    assert!(sims.iter().any(|s| s.counters().events == 1_000));
+    for ((sim, stop), scene) in sims.iter_mut().zip(&stops).zip(&scenes) {
+        let done = sim.counters().events;
+        sim.advance_towards(stop.end, stop.max_events.saturating_sub(done))
+            .unwrap();
+        let mut straight = Simulation::new(scene.clone()).unwrap();
+        straight.advance_towards(stop.end, stop.max_events).unwrap();
+        assert_eq!(state(sim), state(&straight));
     }
-    let got: Vec<State> = sims.iter().map(state).collect();
-    assert_eq!(got, expected);
-    assert_eq!(sims[2].counters().events, 12_345);
 }
 
 /// Four grains in a row between two walls exactly four diameters apart: events repeat at one
@@ -218,6 +255,33 @@ fn a_failing_replica_does_not_stop_the_others() {
         .collect();
     let progress = advance_all(&mut sims, 1.0, u64::MAX);
     assert!(matches!(progress[1], Err(Error::Stalled { .. })));
+    let expected = alone(&heated_gases(), 1.0);
+    let got: Vec<State> = sims
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| k != 1)
+        .map(|(_, s)| state(s))
+        .collect();
+    assert_eq!(got, expected);
+}
+
+#[test]
+fn a_failing_replica_in_chunks_does_not_stop_the_others() {
+    let mut scenes = heated_gases();
+    scenes.insert(1, jammed_row());
+    let mut sims: Vec<Simulation> = scenes
+        .iter()
+        .map(|s| Simulation::new(s.clone()).unwrap())
+        .collect();
+    let stops = vec![
+        Stop {
+            end: End::Time(1.0),
+            max_events: u64::MAX,
+        };
+        sims.len()
+    ];
+    let ended = advance_in_chunks(&mut sims, &stops, 1_000, &AtomicBool::new(false), |_, _| {});
+    assert!(matches!(ended[1], Some(Err(Error::Stalled { .. }))));
     let expected = alone(&heated_gases(), 1.0);
     let got: Vec<State> = sims
         .iter()

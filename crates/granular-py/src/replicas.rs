@@ -1,18 +1,23 @@
 //! Binding of `granular_core::replicas`: several simulations advanced together, each on its
 //! own rayon task, without the GIL.
 //!
-//! The run goes in chunks of events (each replica at most `chunk_events` per chunk); between
-//! chunks the GIL is taken back to report progress and check for signals, so Ctrl-C raises
-//! KeyboardInterrupt within one chunk, every simulation left consistent at the event it
-//! stopped at. A replica that fails stops alone; its exception is handed back in its place.
+//! Each replica runs in chunks of events (at most `chunk_events` each), and a free thread takes
+//! the next chunk of whichever replica has waited longest, so no replica waits for another.
+//! Meanwhile the calling thread takes the GIL back every 50 ms to report progress and check
+//! for signals, so Ctrl-C raises KeyboardInterrupt within one chunk, every simulation left
+//! consistent at the event it stopped at. A replica that fails stops alone; its exception is handed back in its place.
 //! A panic inside the engine is caught here and raised as `RunError`.
 //!
 //! Units: times in √(σ/g).
 
 use std::any::Any;
 use std::panic::{self, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Condvar, Mutex};
+use std::thread;
+use std::time::Duration;
 
-use granular_core::replicas::{advance_each, Stop};
+use granular_core::replicas::{advance_in_chunks, Stop};
 use granular_core::{End, Progress, Simulation};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -29,6 +34,49 @@ enum Outcome {
     Failed(granular_core::Error),
 }
 
+/// How long this thread waits for the replicas between looks at progress and signals.
+const POLL: Duration = Duration::from_millis(50);
+
+/// A replica's time, event count and drive cycles, as its last chunk left them, for this
+/// thread to show while the workers run.
+struct Published {
+    time: AtomicU64,
+    events: AtomicU64,
+    /// The cycles' bits, NaN for a replica without a plate.
+    cycles: AtomicU64,
+}
+
+impl Published {
+    fn of(sim: &Simulation) -> Published {
+        let published = Published {
+            time: AtomicU64::new(0),
+            events: AtomicU64::new(0),
+            cycles: AtomicU64::new(0),
+        };
+        published.publish(sim);
+        published
+    }
+
+    fn publish(&self, sim: &Simulation) {
+        self.time.store(sim.time().to_bits(), Ordering::Relaxed);
+        self.events.store(sim.counters().events, Ordering::Relaxed);
+        let cycles = sim.cycles().unwrap_or(f64::NAN);
+        self.cycles.store(cycles.to_bits(), Ordering::Relaxed);
+    }
+
+    fn time(&self) -> f64 {
+        f64::from_bits(self.time.load(Ordering::Relaxed))
+    }
+
+    fn events(&self) -> u64 {
+        self.events.load(Ordering::Relaxed)
+    }
+
+    fn cycles(&self) -> Option<f64> {
+        Some(f64::from_bits(self.cycles.load(Ordering::Relaxed))).filter(|c| !c.is_nan())
+    }
+}
+
 /// The text a panic carries, if it carries one.
 fn panic_text(payload: &(dyn Any + Send)) -> &str {
     payload
@@ -41,8 +89,9 @@ fn panic_text(payload: &(dyn Any + Send)) -> &str {
 /// Advances `simulations[k]` to absolute time `until[k]` (√(σ/g), may be inf), or until its
 /// drive has turned `cycles[k]` in all (counted through scheduled changes; exactly one of the
 /// two lists), or by `max_events[k]` events, whichever comes first, all together in chunks of
-/// at most `chunk_events` events per replica. After each chunk `progress`, if given, is called
-/// with the times, event counts and drive cycles (None without a plate) of all simulations.
+/// at most `chunk_events` events per replica. While they run, and once at the end, `progress`,
+/// if given, is called with the times, event counts and drive cycles (None without a plate) of
+/// all simulations, as their latest chunks left them.
 /// Returns, for each simulation in order, True when it reached its end, False when its event
 /// budget ran out first, or the exception (RunError) that stopped it.
 #[pyfunction]
@@ -109,8 +158,7 @@ pub(crate) fn advance_replicas<'py>(
         }
     }
 
-    let mut left = max_events;
-    let mut outcome: Vec<Outcome> = left
+    let mut outcome: Vec<Outcome> = max_events
         .iter()
         .map(|&budget| {
             if budget == 0 {
@@ -120,52 +168,91 @@ pub(crate) fn advance_replicas<'py>(
             }
         })
         .collect();
-    loop {
-        let active: Vec<usize> = (0..n)
-            .filter(|&k| matches!(outcome[k], Outcome::Running))
-            .collect();
-        if active.is_empty() {
-            break;
-        }
-        let stops: Vec<Stop> = active
-            .iter()
-            .map(|&k| Stop {
-                end: ends[k],
-                max_events: left[k].min(chunk_events),
-            })
-            .collect();
-        let mut running: Vec<&mut Simulation> = refs
-            .iter_mut()
-            .zip(&outcome)
-            .filter(|(_, o)| matches!(o, Outcome::Running))
-            .map(|(r, _)| &mut r.inner)
-            .collect();
-        let before: Vec<u64> = running.iter().map(|s| s.counters().events).collect();
-        let results = py
-            .detach(|| panic::catch_unwind(AssertUnwindSafe(|| advance_each(&mut running, &stops))))
-            .map_err(|payload| {
-                RunError::new_err(format!(
-                    "the engine failed inside a run of replicas (a bug, please report it): {}; \
-                     the simulations it was advancing may be inconsistent",
-                    panic_text(payload.as_ref())
-                ))
-            })?;
-        for (j, (&k, result)) in active.iter().zip(results).enumerate() {
-            left[k] -= running[j].counters().events - before[j];
-            outcome[k] = match result {
-                Ok(Progress::ReachedTime) => Outcome::Done(true),
-                Ok(Progress::EventBudgetUsed) if left[k] == 0 => Outcome::Done(false),
-                Ok(Progress::EventBudgetUsed) => Outcome::Running,
-                Err(e) => Outcome::Failed(e),
-            };
-        }
+    let active: Vec<usize> = (0..n)
+        .filter(|&k| matches!(outcome[k], Outcome::Running))
+        .collect();
+    let stops: Vec<Stop> = active
+        .iter()
+        .map(|&k| Stop {
+            end: ends[k],
+            max_events: max_events[k],
+        })
+        .collect();
+    let published: Vec<Published> = refs.iter().map(|r| Published::of(&r.inner)).collect();
+    let mut running: Vec<&mut Simulation> = refs
+        .iter_mut()
+        .zip(&outcome)
+        .filter(|(_, o)| matches!(o, Outcome::Running))
+        .map(|(r, _)| &mut r.inner)
+        .collect();
+    let show = |published: &[Published]| -> PyResult<()> {
         if let Some(progress) = &progress {
-            let times: Vec<f64> = refs.iter().map(|r| r.inner.time()).collect();
-            let events: Vec<u64> = refs.iter().map(|r| r.inner.counters().events).collect();
-            let cycles: Vec<Option<f64>> = refs.iter().map(|r| r.inner.cycles()).collect();
+            let times: Vec<f64> = published.iter().map(Published::time).collect();
+            let events: Vec<u64> = published.iter().map(Published::events).collect();
+            let cycles: Vec<Option<f64>> = published.iter().map(Published::cycles).collect();
             progress.call1((times, events, cycles))?;
         }
-        py.check_signals()?;
+        Ok(())
+    };
+
+    let halt = AtomicBool::new(false);
+    let finished = (Mutex::new(false), Condvar::new());
+    let (ended, interrupted) = thread::scope(|scope| {
+        let worker = scope.spawn(|| {
+            let ended = panic::catch_unwind(AssertUnwindSafe(|| {
+                advance_in_chunks(&mut running, &stops, chunk_events, &halt, |j, sim| {
+                    published[active[j]].publish(sim)
+                })
+            }));
+            *finished.0.lock().expect("never held across a panic") = true;
+            finished.1.notify_all();
+            ended
+        });
+        // This thread holds the GIL only between waits: to show progress and to check for
+        // signals, so that Ctrl-C halts every replica after its current chunk.
+        let mut interrupted = None;
+        loop {
+            let done = py.detach(|| {
+                let guard = finished.0.lock().expect("never held across a panic");
+                *finished
+                    .1
+                    .wait_timeout_while(guard, POLL, |done| !*done)
+                    .expect("never held across a panic")
+                    .0
+            });
+            if done {
+                break;
+            }
+            if interrupted.is_none() {
+                if let Err(error) = show(&published).and_then(|()| py.check_signals()) {
+                    halt.store(true, Ordering::Relaxed);
+                    interrupted = Some(error);
+                }
+            }
+        }
+        let ended = worker
+            .join()
+            .expect("the worker catches the engine's panics");
+        (ended, interrupted)
+    });
+    let ended = ended.map_err(|payload| {
+        RunError::new_err(format!(
+            "the engine failed inside a run of replicas (a bug, please report it): {}; \
+             the simulations it was advancing may be inconsistent",
+            panic_text(payload.as_ref())
+        ))
+    })?;
+    if let Some(error) = interrupted {
+        return Err(error);
+    }
+    show(&published)?;
+    for (&k, ended) in active.iter().zip(ended) {
+        outcome[k] = match ended {
+            Some(Ok(Progress::ReachedTime)) => Outcome::Done(true),
+            Some(Ok(Progress::EventBudgetUsed)) => Outcome::Done(false),
+            Some(Err(e)) => Outcome::Failed(e),
+            None => unreachable!("replicas halt only when this thread was interrupted"),
+        };
     }
     Ok(outcome
         .into_iter()
