@@ -25,7 +25,7 @@ use pyo3::types::PyBool;
 
 use crate::{core_error, invalid, PySimulation, RunError};
 
-/// Where a replica stands after a chunk.
+/// Where a replica stands: running, or how its run ended.
 enum Outcome {
     /// Still has time and events to go.
     Running,
