@@ -118,6 +118,30 @@ class Tally:
         self.n += amount
 
 
+class Steps(Tally):
+    """A progress bar that also keeps every amount it is advanced by."""
+
+    def __init__(self):
+        super().__init__()
+        self.steps = []
+
+    def update(self, amount):
+        super().update(amount)
+        self.steps.append(amount)
+
+
+def test_replicas_progress_arrives_while_they_run_and_adds_up():
+    # Three replicas on however many threads: each runs its chunks at its own pace, and the
+    # bar is advanced as they go (how often depends on the machine), never backwards, to
+    # exactly the events run.
+    sims = [gr.Simulation(gr.Scene.elastic_gas(n=2000, packing_fraction=0.3, seed=seed)) for seed in (1, 2, 3)]
+    bar = Steps()
+    gr.run_replicas(sims, events=600_000, progress=bar)
+    assert bar.n == 3 * 600_000
+    assert all(s.counters["events"] == 600_000 for s in sims)
+    assert bar.steps and all(step >= 0 for step in bar.steps)
+
+
 def test_replicas_progress_in_cycles_follows_a_change_of_frequency():
     # It used to count time over the first period: 7 cycles for 4 after the frequency doubled.
     layer = gr.Scene.vibrated_layer(lx=5, ly=5, depth=1, f_star=0.2)
