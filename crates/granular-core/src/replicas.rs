@@ -95,8 +95,9 @@ struct Replica<'a, S> {
 /// than the threads are left, whether k is a multiple of the threads or not.
 ///
 /// After each chunk `after_chunk(k, sim)` is called on the thread that ran it (to publish
-/// progress). Once `halt` is set each replica stops after its current chunk, and its result is
-/// `None`: a caller that sets it (on Ctrl-C) finds every simulation at the event it reached.
+/// progress). Once `halt` is set each replica stops after its current chunk, and the result of
+/// one that has not reached its stop is `None`: a caller that sets it (on Ctrl-C) finds every
+/// simulation at the event it reached.
 /// Each replica's chunks are those it would run alone in chunks of `chunk_events`, so it
 /// follows the same trajectory bit for bit.
 ///
