@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -248,6 +249,12 @@ def measure_gas(gas: gr.Scene, tier: Tier, **labels) -> tuple[dict, gr.Simulatio
             "warmup_collisions_per_grain": warmup["pair_collisions"] / sim.n, **result}, sim
 
 
+def taking_turns(sides: Sequence, round_: int) -> Sequence:
+    """The sides of a timed comparison in round ``round_``'s order: the first goes first in even
+    rounds, the last in odd ones, so that a machine whose load drifts favours none of them."""
+    return sides if round_ % 2 == 0 else sides[::-1]
+
+
 def paired_growth(small: gr.Simulation, large: gr.Simulation, tier: Tier, **labels) -> dict:
     """Collisions/s of the large gas over the small one's, from ``tier.growth_rounds`` rounds of
     one timed stretch of each, back to back: a slow moment of the machine slows both sides of a
@@ -257,9 +264,7 @@ def paired_growth(small: gr.Simulation, large: gr.Simulation, tier: Tier, **labe
     rates = {"small": [], "large": []}
     first_side = []
     for round_ in range(tier.growth_rounds):
-        order = (("small", small), ("large", large))
-        if round_ % 2:
-            order = order[::-1]
+        order = taking_turns((("small", small), ("large", large)), round_)
         first_side.append(order[0][0])
         for side, sim in order:
             before = sim.counters["pair_collisions"]
@@ -468,8 +473,7 @@ def python_overhead(tier: Tier, skip_rust: bool) -> dict:
             runs.append(("rust", [str(binary)]))
         with pinned_to(cpu):
             for repeat in range(tier.overhead_repeats):
-                # The sides take turns at going first, so that a drifting load favours neither.
-                for side, command in runs if repeat % 2 == 0 else runs[::-1]:
+                for side, command in taking_turns(runs, repeat):
                     out = subprocess.run([*command, str(path), str(warmup), str(tier.overhead_events)],
                                          check=True, capture_output=True, text=True).stdout
                     run = json.loads(out.strip().splitlines()[-1])
@@ -538,7 +542,7 @@ def replicas(tier: Tier) -> dict:
         path.write_text(sims[0].scene.with_grains(state.positions, state.velocities).to_toml())
         sides = [("one after another", one_after_another), ("all at once", all_at_once)]
         for round_ in range(tier.replica_rounds):
-            order = sides if round_ % 2 == 0 else sides[::-1]
+            order = taking_turns(sides, round_)
             record["first_side"].append(order[0][0])
             for _, side in order:
                 side()
@@ -1112,7 +1116,8 @@ def write_report(results: dict, out: Path) -> None:
               f"equilibrated and run once on the thread pool untimed, then in each round {rep['events']} events of "
               "each: one after another by "
               "`sim.run(events=...)` and all at once by `gr.run_replicas(sims, events=...)` (the engine's "
-              "thread pool, one replica per thread), the two taking turns at going first. Each replica follows "
+              "thread pool, a free thread taking the next chunk of the replica that has waited longest), the "
+              "two taking turns at going first. Each replica follows "
               "the same trajectory either way; a round's speed-up is the first time over the second.", ""]
     if "speedup" in rep:
         lines += table(["round", "first", "one after another (s)", "all at once (s)", "speed-up"],

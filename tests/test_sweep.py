@@ -130,10 +130,9 @@ class Steps(Tally):
         self.steps.append(amount)
 
 
-def test_replicas_progress_arrives_while_they_run_and_adds_up():
-    # Three replicas on however many threads: each runs its chunks at its own pace, and the
-    # bar is advanced as they go (how often depends on the machine), never backwards, to
-    # exactly the events run.
+def test_replicas_progress_adds_up_to_the_events_run_and_never_goes_back():
+    # Three replicas on however many threads, each running its chunks at its own pace: the bar
+    # is advanced (how often depends on the machine) never backwards, to exactly the events run.
     sims = [gr.Simulation(gr.Scene.elastic_gas(n=2000, packing_fraction=0.3, seed=seed)) for seed in (1, 2, 3)]
     bar = Steps()
     gr.run_replicas(sims, events=600_000, progress=bar)

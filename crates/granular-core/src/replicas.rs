@@ -64,13 +64,7 @@ pub fn advance_each<S>(sims: &mut [S], stops: &[Stop]) -> Vec<Result<Progress>>
 where
     S: BorrowMut<Simulation> + Send,
 {
-    assert_eq!(
-        sims.len(),
-        stops.len(),
-        "one stop per replica: {} replicas, {} stops",
-        sims.len(),
-        stops.len()
-    );
+    one_stop_each(sims.len(), stops.len());
     // One task per replica: a replica is the unit of work, and splitting rayon's work any
     // finer would only add scheduling.
     sims.par_iter_mut()
@@ -78,6 +72,13 @@ where
         .zip(stops.par_iter())
         .map(|(sim, stop)| sim.borrow_mut().advance_towards(stop.end, stop.max_events))
         .collect()
+}
+
+fn one_stop_each(replicas: usize, stops: usize) {
+    assert_eq!(
+        replicas, stops,
+        "one stop per replica: {replicas} replicas, {stops} stops"
+    );
 }
 
 /// One replica of [`advance_in_chunks`]: its simulation, the events its budget has left, and
@@ -114,13 +115,7 @@ where
     S: BorrowMut<Simulation> + Send,
     F: Fn(usize, &Simulation) + Sync,
 {
-    assert_eq!(
-        sims.len(),
-        stops.len(),
-        "one stop per replica: {} replicas, {} stops",
-        sims.len(),
-        stops.len()
-    );
+    one_stop_each(sims.len(), stops.len());
     assert!(chunk_events > 0, "chunks of at least one event");
     let replicas: Vec<Mutex<Replica<S>>> = sims
         .iter_mut()

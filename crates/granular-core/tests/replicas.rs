@@ -60,6 +60,22 @@ fn layers() -> Vec<Scene> {
         .collect()
 }
 
+fn simulations(scenes: &[Scene]) -> Vec<Simulation> {
+    scenes
+        .iter()
+        .map(|s| Simulation::new(s.clone()).unwrap())
+        .collect()
+}
+
+/// The states of every simulation but `skipped`.
+fn states_but(sims: &[Simulation], skipped: usize) -> Vec<State> {
+    sims.iter()
+        .enumerate()
+        .filter(|&(k, _)| k != skipped)
+        .map(|(_, s)| state(s))
+        .collect()
+}
+
 fn alone(scenes: &[Scene], until: f64) -> Vec<State> {
     scenes
         .iter()
@@ -72,10 +88,7 @@ fn alone(scenes: &[Scene], until: f64) -> Vec<State> {
 }
 
 fn together(scenes: &[Scene], until: f64) -> Vec<State> {
-    let mut sims: Vec<Simulation> = scenes
-        .iter()
-        .map(|s| Simulation::new(s.clone()).unwrap())
-        .collect();
+    let mut sims = simulations(scenes);
     for progress in advance_all(&mut sims, until, u64::MAX) {
         assert_eq!(progress.unwrap(), Progress::ReachedTime);
     }
@@ -161,10 +174,7 @@ fn chunked_replicas_with_their_own_stops_match_single_runs() {
             .num_threads(threads)
             .build()
             .unwrap();
-        let mut sims: Vec<Simulation> = scenes
-            .iter()
-            .map(|s| Simulation::new(s.clone()).unwrap())
-            .collect();
+        let mut sims = simulations(&scenes);
         let chunks = std::sync::atomic::AtomicU64::new(0);
         let ended = pool.install(|| {
             advance_in_chunks(&mut sims, &stops, 1_000, &AtomicBool::new(false), |_, _| {
@@ -196,10 +206,7 @@ fn a_halt_stops_every_replica_after_its_chunk_and_leaves_it_usable() {
     // to its stop and reaches the state it reaches without the halt.
     let scenes = heated_gases();
     let stops = own_stops();
-    let mut sims: Vec<Simulation> = scenes
-        .iter()
-        .map(|s| Simulation::new(s.clone()).unwrap())
-        .collect();
+    let mut sims = simulations(&scenes);
     let halt = AtomicBool::new(false);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -249,30 +256,18 @@ fn jammed_row() -> Scene {
 fn a_failing_replica_does_not_stop_the_others() {
     let mut scenes = heated_gases();
     scenes.insert(1, jammed_row());
-    let mut sims: Vec<Simulation> = scenes
-        .iter()
-        .map(|s| Simulation::new(s.clone()).unwrap())
-        .collect();
+    let mut sims = simulations(&scenes);
     let progress = advance_all(&mut sims, 1.0, u64::MAX);
     assert!(matches!(progress[1], Err(Error::Stalled { .. })));
     let expected = alone(&heated_gases(), 1.0);
-    let got: Vec<State> = sims
-        .iter()
-        .enumerate()
-        .filter(|&(k, _)| k != 1)
-        .map(|(_, s)| state(s))
-        .collect();
-    assert_eq!(got, expected);
+    assert_eq!(states_but(&sims, 1), expected);
 }
 
 #[test]
 fn a_failing_replica_in_chunks_does_not_stop_the_others() {
     let mut scenes = heated_gases();
     scenes.insert(1, jammed_row());
-    let mut sims: Vec<Simulation> = scenes
-        .iter()
-        .map(|s| Simulation::new(s.clone()).unwrap())
-        .collect();
+    let mut sims = simulations(&scenes);
     let stops = vec![
         Stop {
             end: End::Time(1.0),
@@ -283,13 +278,7 @@ fn a_failing_replica_in_chunks_does_not_stop_the_others() {
     let ended = advance_in_chunks(&mut sims, &stops, 1_000, &AtomicBool::new(false), |_, _| {});
     assert!(matches!(ended[1], Some(Err(Error::Stalled { .. }))));
     let expected = alone(&heated_gases(), 1.0);
-    let got: Vec<State> = sims
-        .iter()
-        .enumerate()
-        .filter(|&(k, _)| k != 1)
-        .map(|(_, s)| state(s))
-        .collect();
-    assert_eq!(got, expected);
+    assert_eq!(states_but(&sims, 1), expected);
 }
 
 #[test]
