@@ -1,12 +1,12 @@
-//! Binding of `granular_core::replicas`: several simulations advanced together, each on its
-//! own rayon task, without the GIL.
+//! Binding of `granular_core::replicas`: several simulations advanced together on rayon's
+//! pool, without the GIL.
 //!
 //! Each replica runs in chunks of events (at most `chunk_events` each), and a free thread takes
 //! the next chunk of whichever replica has waited longest, so no replica waits for another.
 //! Meanwhile the calling thread takes the GIL back every 50 ms to report progress and check
 //! for signals, so Ctrl-C raises KeyboardInterrupt within one chunk, every simulation left
-//! consistent at the event it stopped at. A replica that fails stops alone; its exception is handed back in its place.
-//! A panic inside the engine is caught here and raised as `RunError`.
+//! consistent at the event it stopped at. A replica that fails stops alone; its exception is
+//! handed back in its place. A panic inside the engine is caught here and raised as `RunError`.
 //!
 //! Units: times in √(σ/g).
 
@@ -259,7 +259,7 @@ pub(crate) fn advance_replicas<'py>(
         .map(|o| match o {
             Outcome::Done(reached) => PyBool::new(py, reached).to_owned().into_any().unbind(),
             Outcome::Failed(e) => core_error(e).into_value(py).into_any(),
-            Outcome::Running => unreachable!("the loop ends when no replica is running"),
+            Outcome::Running => unreachable!("every replica that ran has its outcome from the run"),
         })
         .collect())
 }
